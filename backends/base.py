@@ -70,6 +70,9 @@ class Backend(abc.ABC):
     name: ClassVar[str] = ""
     #: the backend's config model
     Config: ClassVar[type[BackendConfig]] = BackendConfig
+    #: machine time is the wall clock (a real machine): work that takes wall time must not block a tick.
+    #: False for a simulator, whose clock only moves in :meth:`advance` (results must not depend on CPU speed)
+    realtime: ClassVar[bool] = False
 
     def __init__(self, machine: Machine, site: SiteSetup, config: BackendConfig, seed: int = 0):
         self.machine = machine
@@ -128,4 +131,8 @@ class Backend(abc.ABC):
     # -- evaluation
     def ground_truth(self) -> GroundTruth | None:
         """True terrain and state (simulators only)."""
+        return None
+
+    def true_state(self) -> MachineState | None:
+        """The true machine state without the terrain copy (simulators only; for evaluation, every tick)."""
         return None

@@ -8,10 +8,13 @@ one), so every leaf holds the same :class:`MissionContext` and the runner fills 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from earthcut.backends.base import Backend
 from earthcut.model.machine import Machine
 from earthcut.plugins.base import Plugin
+
+from .telemetry import MissionLog
 
 
 class NotBound(RuntimeError):
@@ -25,6 +28,10 @@ class MissionContext:
     machine: Machine | None = None
     backend: Backend | None = None
     plugins: dict[str, Plugin] = field(default_factory=dict)
+    #: what the leaves record for the report and the progress display
+    log: MissionLog = field(default_factory=MissionLog)
+    #: the profile last planned per (base index, plane swing): the planner's tip-grading hysteresis
+    previous_kinds: dict[tuple[int, float], Any] = field(default_factory=dict)
 
     def bind(self, backend: Backend, plugins: dict[str, Plugin] | None = None) -> None:
         self.backend = backend

@@ -15,8 +15,15 @@ TARGET = "/mission/target"  #: TerrainSpec of the target landscape
 TOLERANCES = "/mission/tolerances"  #: the mission's tolerances (metres)
 INSPECTION = "/mission/inspection"  #: the mission's inspection settings (radians) or None
 DUMP_SITE = "/mission/dump_site"  #: (x, y, z) release point of the bucket [m]
+WORK_SHARES = "/mission/work_shares"  #: list[WorkShare], one per base location, in visiting order
+CALIBRATION = "/mission/calibration"  #: the mission's calibration section (file, allow_nominal)
 
 # Written by leaves while the mission runs.
 ELEVATION_MAP = "/map/elevation"  #: the mapping plugin's current landscape estimate
 LAST_SCAN_TIME = "/map/last_scan_time"  #: machine time of the newest LiDAR scan per sensor
 INSPECTION_RESULT = "/inspection/result"  #: the latest inspection's error statistics
+MACHINE_ESTIMATE = "/machine/estimate"  #: MachineState filtered by the joint-state estimator
+MACHINE_COMMAND = "/machine/command"  #: the velocities last commanded (4,), for the estimator
+CYCLE_PLAN = "/cycle/plan"  #: the CyclePlan of the dig cycle under way
+CALIBRATION_SOURCE = "/calibration/source"  #: where the sensor extrinsics came from ("nominal" or a file)
+FINAL_MAP_ERROR = "/report/final_map_error"  #: ErrorStats of the map over the ROI when the task ended

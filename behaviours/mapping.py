@@ -18,6 +18,7 @@ from earthcut.plugins.mapping.base import MappingPlugin
 
 from . import keys
 from .leaf import Leaf, LeafConfig, Port
+from .state import current_share
 
 #: "no limit" on over-excavation when only the soil left above the target matters [m]
 UNBOUNDED = 1e9
@@ -80,51 +81,130 @@ class UpdateLandscape(Leaf):
         return Status.RUNNING
 
 
+def _share_or_roi(leaf: Leaf) -> tuple[Any, str]:
+    """The polygon a map check covers: this base location's share of the ROI, or the whole ROI."""
+    share = current_share(leaf)
+    if share is not None:
+        return share.polygon, f"base location {share.index + 1}'s share"
+    return leaf.read("roi"), "the ROI"
+
+
+class MapCoversRoi(Leaf):
+    """RUNNING until the map has seen ``min_coverage`` of the ROI, then SUCCESS; FAILURE after ``timeout``.
+
+    The first check of a mission: digging plans on the map, so it waits for the LiDARs'
+    first revolutions to have covered the work.
+    """
+
+    summary = "wait until the map has seen the ROI"
+    requires = ("mapping",)
+    inputs = {"roi": Port(keys.ROI, "region of interest polygon")}
+
+    class Config(LeafConfig):
+        min_coverage: float = Field(0.95, gt=0, le=1, description="share of ROI cells the map must have seen")
+        timeout: float = Field(30.0, gt=0, description="give up after this much machine time [s]")
+
+    def initialise(self) -> None:
+        self._start = self.context.now()
+
+    def update(self) -> Status:
+        mapper: MappingPlugin = self.context.plugins["mapping"]  # type: ignore[assignment]
+        seen = mapper.coverage(self.read("roi"))
+        waited = self.context.now() - self._start
+        if seen >= self.config.min_coverage:
+            self.feedback_message = f"{seen:.0%} of the ROI seen after {waited:.1f} s"
+            return Status.SUCCESS
+        if waited >= self.config.timeout - 1e-9:
+            self.feedback_message = (f"only {seen:.0%} of the ROI seen after {waited:.0f} s "
+                                     f"(need {self.config.min_coverage:.0%})")
+            return Status.FAILURE
+        self.feedback_message = f"{seen:.0%} of the ROI seen"
+        return Status.RUNNING
+
+
 class _MapCondition(Leaf):
-    """A check of the map against the target in the ROI, answered by the mapping plugin."""
+    """A check of the map against the target over this base location's share of the ROI (the whole ROI when
+    the tree works no base locations), answered by the mapping plugin."""
 
     condition = True
     requires = ("mapping",)
     inputs = {
         "target": Port(keys.TARGET, "target landscape"),
         "roi": Port(keys.ROI, "region of interest polygon"),
+        "shares": Port(keys.WORK_SHARES, "each base location's share of the ROI"),
+        "base": Port(keys.BASE_LOCATION, "base location being worked"),
+        "tolerances": Port(keys.TOLERANCES, "the mission's tolerances (defaults of the limits)"),
     }
 
     class Config(LeafConfig):
-        min_coverage: float = Field(0.95, gt=0, le=1, description="share of ROI cells the map must have seen")
-        min_fraction: float = Field(1.0, gt=0, le=1, description="share of seen ROI cells that must be within")
+        min_coverage: float = Field(0.95, gt=0, le=1, description="share of the cells the map must have seen")
+        min_fraction: float | None = Field(None, gt=0, le=1, description="share of seen cells that must be within; "
+                                                                        "default: the mission's tolerances.fraction")
 
     def _limits(self) -> tuple[float, float]:
         raise NotImplementedError
 
+    def _mission_tolerances(self) -> Any:
+        try:
+            return self.read("tolerances")
+        except KeyError:
+            return None
+
+    def _min_fraction(self) -> float:
+        if self.config.min_fraction is not None:
+            return self.config.min_fraction
+        tolerances = self._mission_tolerances()
+        return float(getattr(tolerances, "fraction", 1.0)) if tolerances is not None else 1.0
+
     def update(self) -> Status:
         mapper: MappingPlugin = self.context.plugins["mapping"]  # type: ignore[assignment]
-        below, above = self._limits()
-        stats = mapper.error_against(self.read("target"), self.read("roi"), (below, above))
-        met = stats.met(self.config.min_coverage, self.config.min_fraction)
+        try:
+            below, above = self._limits()
+        except LookupError as exc:
+            self.feedback_message = str(exc)
+            return Status.FAILURE
+        polygon, what = _share_or_roi(self)
+        if len(polygon) < 3:
+            self.feedback_message = f"{what} is empty: nothing to do"
+            return Status.SUCCESS
+        stats = mapper.error_against(self.read("target"), polygon, (below, above))
+        fraction = self._min_fraction()
+        met = stats.met(self.config.min_coverage, fraction)
         if stats.cells == 0:
-            self.feedback_message = "the map has not seen the ROI yet"
+            self.feedback_message = f"the map has not seen {what} yet"
         else:
-            self.feedback_message = (f"{stats.fraction_within:.0%} of the ROI within, {stats.max_above * 100:.0f} cm "
-                                     f"left at most, {stats.max_below * 100:.0f} cm over-cut at most, "
-                                     f"{stats.coverage:.0%} seen")
+            self.feedback_message = (f"{stats.fraction_within:.0%} of {what} within (need {fraction:.0%}), "
+                                     f"{stats.max_above * 100:.0f} cm left at most, {stats.max_below * 100:.0f} cm "
+                                     f"over-cut at most, {stats.coverage:.0%} seen")
         return Status.SUCCESS if met else Status.FAILURE
 
 
 class WithinTolerance(_MapCondition):
-    """SUCCESS when the map says |estimate - target| < tolerance everywhere in the ROI."""
+    """SUCCESS when the map says |estimate - target| < tolerance over ``min_fraction`` of the share's cells.
 
-    summary = "map within final tolerance of the target in the ROI"
+    Not every cell: the map's own error on untouched ground (ranging noise, the swing
+    encoder, occlusion) puts a few cells past any tight tolerance (docs/missions.md,
+    ``tolerances.fraction``).
+    """
+
+    summary = "map within final tolerance of the target over the share"
 
     class Config(_MapCondition.Config):
-        tolerance: float = Field(gt=0, description="largest allowed |error| [m]")
+        tolerance: float | None = Field(None, gt=0, description="largest allowed |error| [m]; default: the "
+                                                                "mission's tolerances.final")
 
     def _limits(self) -> tuple[float, float]:
-        return self.config.tolerance, self.config.tolerance
+        tolerance = self.config.tolerance
+        if tolerance is None:
+            tolerances = self._mission_tolerances()
+            if tolerances is None:
+                raise LookupError("no tolerance: neither a parameter nor the mission's tolerances")
+            tolerance = float(tolerances.final)
+        return tolerance, tolerance
 
 
 class WithinTipGradingThreshold(_MapCondition):
-    """SUCCESS when the soil left above the target is within the tip-grading threshold all over the ROI.
+    """SUCCESS when the soil left above the target is within the tip-grading threshold over the share.
 
     Over-excavation does not count against it: tip grading only ever removes soil.
     """
@@ -132,7 +212,15 @@ class WithinTipGradingThreshold(_MapCondition):
     summary = "close enough to the target for tip grading"
 
     class Config(_MapCondition.Config):
-        threshold: float = Field(gt=0, description="largest soil height left above the target for tip grading [m]")
+        threshold: float | None = Field(None, gt=0, description="largest soil height left above the target for tip "
+                                                                "grading [m]; default: the mission's "
+                                                                "tolerances.tip_grading_threshold")
 
     def _limits(self) -> tuple[float, float]:
-        return UNBOUNDED, self.config.threshold
+        threshold = self.config.threshold
+        if threshold is None:
+            tolerances = self._mission_tolerances()
+            if tolerances is None:
+                raise LookupError("no threshold: neither a parameter nor the mission's tolerances")
+            threshold = float(tolerances.tip_grading_threshold)
+        return UNBOUNDED, threshold

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import yaml
 from py_trees.common import Status
 from pydantic import Field
 
@@ -10,7 +13,8 @@ from earthcut.model.reach import reach, sample_outline
 from earthcut.model.terrain import heights
 
 from . import keys
-from .leaf import Leaf, LeafConfig, Port, Unbuilt
+from .errors import TaskError
+from .leaf import Leaf, LeafConfig, Port
 from .safety import stopping_faults
 
 
@@ -37,12 +41,73 @@ class BackendHealthy(Leaf):
         return Status.SUCCESS
 
 
-class CalibrationLoaded(Unbuilt):
-    """SUCCESS when the sensor extrinsics (LiDARs, stereo camera, IMUs) are loaded and plausible."""
+class CalibrationLoaded(Leaf):
+    """SUCCESS when the sensor extrinsics come from a readable calibration file, or from the machine file's
+    nominal mounts where the mission allows it (the default in simulation).
+
+    Writes where they came from to ``source`` (``"nominal"`` or the file's path) for the
+    report. A calibration file is a YAML mapping of sensor mount names to ``{xyz: [x, y, z],
+    rpy: [r, p, y]}`` (metres, degrees); every LiDAR and the stereo camera must be in it.
+    Applying a file's extrinsics to the machine model comes with the calibration issue;
+    until then a file is checked, reported, and the nominal mounts are still what the
+    plugins use — the report says so.
+    """
 
     condition = True
-    issue = "sensor calibration"
-    summary = "sensor calibration loaded"
+    summary = "sensor extrinsics from a calibration file, or nominal where allowed"
+    inputs = {"calibration": Port(keys.CALIBRATION, "the mission's calibration section")}
+    outputs = {"source": Port(keys.CALIBRATION_SOURCE, "where the extrinsics came from")}
+
+    SENSORS = ("cabin_lidar", "boom_lidar", "stereo_camera")
+
+    def update(self) -> Status:
+        try:
+            settings = self.read("calibration")
+        except KeyError:
+            settings = None
+        path = getattr(settings, "file", None)
+        allow_nominal = getattr(settings, "allow_nominal", None)
+        if allow_nominal is None:
+            allow_nominal = not self.context.require_backend().realtime
+        if path is None:
+            if not allow_nominal:
+                return self._fail(TaskError.NO_CALIBRATION, "no calibration file, and the mission does not allow "
+                                                            "the machine file's nominal extrinsics")
+            self.write("source", "nominal")
+            self.feedback_message = "nominal extrinsics of the machine file (allowed by the mission)"
+            return Status.SUCCESS
+        problem = calibration_problem(Path(path), self.SENSORS)
+        if problem:
+            return self._fail(TaskError.BAD_CALIBRATION, f"{path}: {problem}")
+        self.write("source", str(path))
+        self.feedback_message = f"calibration file {path} read (extrinsics checked; applied with the calibration issue)"
+        return Status.SUCCESS
+
+    def _fail(self, code: TaskError, text: str) -> Status:
+        self.feedback_message = f"{code.tag()} {text}"
+        return Status.FAILURE
+
+
+def calibration_problem(path: Path, sensors: tuple[str, ...]) -> str:
+    """Why a calibration file is unusable ("" when it is usable)."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        return f"cannot read it ({exc.strerror or exc})"
+    except yaml.YAMLError as exc:
+        return f"not YAML ({exc})"
+    if not isinstance(data, dict):
+        return "expected a mapping of sensor names to {xyz, rpy}"
+    for name in sensors:
+        entry = data.get(name)
+        if not isinstance(entry, dict):
+            return f"no extrinsics for {name}"
+        for field, size in (("xyz", 3), ("rpy", 3)):
+            value = entry.get(field)
+            if not (isinstance(value, list) and len(value) == size
+                    and all(isinstance(v, (int, float)) and np.isfinite(v) for v in value)):
+                return f"{name}.{field}: expected a list of {size} finite numbers"
+    return ""
 
 
 class TargetReachable(Leaf):

@@ -9,7 +9,7 @@ from earthcut.backends.base import Backend
 from earthcut.model.messages import Fault, FaultSeverity
 
 from . import keys
-from .leaf import Leaf, LeafConfig, Port, Unbuilt
+from .leaf import Leaf, LeafConfig, Port
 
 
 def stopping_faults(backend: Backend) -> list[Fault]:
@@ -68,14 +68,3 @@ class SensorsFresh(Leaf):
             return Status.FAILURE
         self.feedback_message = "LiDAR scans fresh" if times else "waiting for the first LiDAR scans"
         return Status.SUCCESS
-
-
-class WithinWorkspace(Unbuilt):
-    """SUCCESS while no part of the machine leaves the allowed workspace (site area, no-go zones)."""
-
-    condition = True
-    issue = "safety guards (workspace limits and body-box checks)"
-    summary = "machine inside its allowed workspace"
-
-    class Config(LeafConfig):
-        margin: float = Field(0.3, ge=0, description="clearance kept to the workspace boundary [m]")

@@ -11,20 +11,40 @@ exactly 65k points each. Figures:
 * ``mapping.update_130k_sweep_ms``: the 130k update plus a bucket sweep along 20
   configurations;
 * ``mapping.update_130k_min_ms``: the fastest 130k update (the least disturbed by
-  other work on a shared machine).
+  other work on a shared machine);
+* ``mapping.untouched_<mission>_*``: the map's own error on an untouched site — the sim
+  backend on ``missions/<mission>.yaml`` (measured scan poses, the default), the arm at
+  rest, ``UNTOUCHED_S`` of scans at 5 Hz into ``kalman_grid`` over the site area, then
+  ``|map - truth|`` over the mission's ROI cells the map has seen, against the sim's
+  true terrain at the cell centres: ``mean_m``, ``bias_m`` (signed mean), ``p95_m``,
+  ``max_m``, ``within_5cm``, ``within_10cm`` (shares of the seen ROI cells) and
+  ``coverage`` (share of ROI cells seen). This is the floor under any "share of ROI
+  cells within tolerance" stopping rule.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from pathlib import Path
+
+from earthcut.backends.base import SiteSetup
+from earthcut.backends.sim.backend import SimBackend
 from earthcut.bench import timed
+from earthcut.executive.mission.loader import base_poses, roi_polygon
+from earthcut.executive.mission.schema import Mission
 from earthcut.model import load_machine
+from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.messages import LidarScan
-from earthcut.plugins.mapping import synthetic
+from earthcut.model.terrain import heights, rasterize
+from earthcut.model.yamlfile import read_yaml, validate
+from earthcut.plugins.mapping import queries, synthetic
 from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
 
 POINTS_PER_SCAN = 65_000
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+UNTOUCHED_S = 5.0  # seconds of scans with the arm at rest
+UNTOUCHED_MISSIONS = ("quick", "slope45")
 
 
 def _scan(machine, sensor: str, q: np.ndarray, terrain, rng: np.random.Generator, stamp: float) -> LidarScan:
@@ -36,6 +56,49 @@ def _scan(machine, sensor: str, q: np.ndarray, terrain, rng: np.random.Generator
 def _digging_pose(machine) -> np.ndarray:
     """A configuration with the bucket near the toe of the bank, swung a little."""
     return machine.kinematics.ik_one(7.5, 0.8, np.radians(-60.0), swing=np.radians(10.0))
+
+
+def mission_site(path: Path) -> tuple[Mission, SiteSetup]:
+    """A mission's site as ``executive.mission.runtime.site_setup`` builds it, from the schema alone."""
+    spec = validate(Mission, read_yaml(path))
+    grid = GridSpec.covering(spec.site.area.x, spec.site.area.y, spec.site.cell)
+    d = spec.dump_site
+    return spec, SiteSetup(grid=grid, initial_heights=rasterize(spec.site.ground, grid), start=base_poses(spec)[0],
+                           dump_site=(d.x, d.y, float(heights(spec.site.ground, d.x, d.y)) + d.release_height))
+
+
+def untouched_errors(machine, path: Path, seconds: float = UNTOUCHED_S, seed: int = 0) -> dict[str, float]:
+    """The map's error over the mission's ROI after ``seconds`` of scans of the untouched site, arm at rest."""
+    spec, site = mission_site(path)
+    backend = SimBackend(machine, site, None, seed=seed)
+    mapper = KalmanGridMapper(machine, KalmanGridMapper.Config(x_range=spec.site.area.x, y_range=spec.site.area.y))
+    backend.start()
+    try:
+        state = backend.state()
+        scans, swept, next_update = [], [state.q], state.time + 0.2
+        while backend.now() < seconds - 1e-9:
+            backend.advance(0.1)
+            state = backend.state()
+            swept.append(state.q)
+            scans.extend(backend.lidar_scans())
+            if state.time >= next_update - 1e-9:
+                mapper.update(scans, swept_q=np.array(swept), time=state.time, base=state.base)
+                scans, swept, next_update = [], [state.q], next_update + 0.2
+        truth = backend.ground_truth()
+    finally:
+        backend.close()
+    estimate = mapper.estimate()
+    xs, ys = estimate.grid.centres()
+    true_heights = HeightMap(truth.grid, truth.heights).at(np.stack([xs, ys], axis=-1))
+    roi = queries.roi_mask(estimate.grid, roi_polygon(spec))
+    seen = roi & estimate.known()
+    error = (estimate.heights - true_heights)[seen]
+    size = max(error.size, 1)
+    return {"mean_m": float(np.abs(error).mean()), "bias_m": float(error.mean()),
+            "p95_m": float(np.percentile(np.abs(error), 95)), "max_m": float(np.abs(error).max()),
+            "within_5cm": float(np.count_nonzero(np.abs(error) <= 0.05) / size),
+            "within_10cm": float(np.count_nonzero(np.abs(error) <= 0.10) / size),
+            "coverage": float(seen.sum() / max(roi.sum(), 1))}
 
 
 def run(quick: bool = False) -> dict[str, float]:
@@ -60,7 +123,9 @@ def run(quick: bool = False) -> dict[str, float]:
     path = q + np.linspace(0.0, 1.0, 20)[:, None] * np.array([0.0, -0.05, 0.15, 0.1])
     sweep_med, _, _ = timed(lambda: mapper.update(scans, swept_q=path, time=next(clock)), repeats, warmup=2)
 
-    return {
+    untouched = {f"mapping.untouched_{name}_{key}": value for name in UNTOUCHED_MISSIONS
+                 for key, value in untouched_errors(machine, MISSIONS / f"{name}.yaml").items()}
+    return untouched | {
         "mapping.update_130k_ms": med,
         "mapping.update_130k_p99_ms": p99,
         "mapping.update_1300k_ms": med_1300k,

@@ -14,8 +14,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-#: bumped when a field changes meaning
-REPORT_VERSION = 1
+#: bumped when a field changes meaning (2: the mission's results — final error, limits, cycles, ...)
+REPORT_VERSION = 2
 
 
 @dataclass
@@ -50,6 +50,23 @@ class RunReport:
     mission_file: str
     status: str  # success | failure | stopped | error | not_run
     reason: str
+    schema_version: int = REPORT_VERSION
+    machine_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    #: over the ROI against the target: mean/median/p95/max |error|, share within tolerance, and the source
+    #: (the simulator's true terrain where there is one, else the map); null when nothing ran
+    final_error: dict[str, Any] | None = None
+    map_final_error: dict[str, Any] | None = None  # the same figures on the map, whatever the backend
+    #: demanded power and flow against the machine's limits (max ratios, share of time saturated)
+    limits: dict[str, Any] | None = None
+    cycles: dict[str, Any] | None = None  # counts per base location and kind, and every cycle's record
+    tracking: dict[str, Any] | None = None  # tip error of the true state against the phase references
+    dump: dict[str, Any] | None = None  # where the dumped soil landed (simulation)
+    base_locations: list[dict[str, Any]] = field(default_factory=list)
+    calibration: str | None = None  # where the sensor extrinsics came from ("nominal" or a file)
+    inspection: dict[str, Any] | None = None  # null until an inspection plugin exists
+    files: dict[str, Any] = field(default_factory=dict)  # grids.npz and plots beside the report
+    timing: dict[str, Any] = field(default_factory=dict)  # the executive's own tick times, real-time factor
     backend: str | None = None
     seed: int = 0
     started_at: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
@@ -65,7 +82,6 @@ class RunReport:
     history: list[Transition] = field(default_factory=list)
     history_truncated: bool = False
     error: str | None = None  # a traceback, when a behaviour or the backend raised
-    version: int = REPORT_VERSION
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -9,16 +9,22 @@ cannot be had. Missing parts refuse the run (exit 3, with a report saying why); 
 from __future__ import annotations
 
 import sys
+import traceback
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import py_trees
 import pydantic
 
+from earthcut.behaviours import keys
 from earthcut.behaviours.context import MissionContext
 
 from .cli import EXIT_FAILED, EXIT_NOT_RUNNABLE, EXIT_OK, default_out_dir, print_messages
 from .mission import LoadedMission, Selection, load_mission
 from .mission.runtime import seed_blackboard, site_setup
+from .mission_report import TruthRecorder, mission_results
+from .progress import Progress
 from .registry import LoadFailed, RegistryError, default_registry
 from .report import RunReport
 from .runner import RunOutcome, RunSettings, run_tree
@@ -75,6 +81,14 @@ def _fill(report: RunReport, outcome: RunOutcome) -> None:
     report.status, report.reason = outcome.status, outcome.reason
     report.ticks = outcome.ticks
     report.duration = {"machine_s": outcome.machine_s, "wall_s": outcome.wall_s}
+    report.machine_time_s, report.wall_time_s = outcome.machine_s, outcome.wall_s
+    ticks = np.asarray(outcome.tick_wall_ms)
+    report.timing = {
+        "real_time_factor": outcome.machine_s / outcome.wall_s if outcome.wall_s > 0 else None,
+        "tick_ms_median": float(np.median(ticks)) if ticks.size else None,
+        "tick_ms_p99": float(np.percentile(ticks, 99)) if ticks.size else None,
+        "tick_ms_max": float(ticks.max()) if ticks.size else None,
+    }
     report.stopped_at = outcome.stopped_at
     report.stopped_running = outcome.stopped_running
     report.behaviours = outcome.behaviours
@@ -85,11 +99,40 @@ def _fill(report: RunReport, outcome: RunOutcome) -> None:
     report.error = outcome.error
 
 
+def _ratio(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
+def _map_within(mapper: Any, mission: LoadedMission) -> float | None:
+    """Share of the ROI within the final tolerance on the map (for the progress display)."""
+    if mapper is None:
+        return None
+    stats = mapper.error_against(mission.spec.target, mission.roi_polygon(), mission.spec.tolerances.final)
+    return None if stats.cells == 0 else stats.fraction_within
+
+
+def _results(report: RunReport, mission: LoadedMission, backend: Any, mapper: Any, context: MissionContext,
+             truth: TruthRecorder, out: Path) -> None:
+    """The mission's results into the report; a failure here is reported, never lost with the rest."""
+    try:
+        source = py_trees.blackboard.Blackboard.storage.get(keys.CALIBRATION_SOURCE)
+        results = mission_results(mission, backend, mapper.estimate() if mapper is not None else None,
+                                  context.log, truth, out, source)
+    except Exception as exc:  # noqa: BLE001 - the report of what happened must still be written
+        report.error = (report.error or "") + f"\nreport results failed: {traceback.format_exc()}"
+        print(f"warning: the mission's results could not be computed ({type(exc).__name__}: {exc})",
+              file=sys.stderr)
+        return
+    for name, value in results.items():
+        setattr(report, name, value)
+
+
 def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path | None = None, seed: int = 0,
-                allow_unbuilt: bool = False, handle_signals: bool = True) -> int:
+                allow_unbuilt: bool = False, handle_signals: bool = True, progress_display: bool | None = None) -> int:
     """Run a mission file; returns the exit status (see :mod:`earthcut.executive.cli`)."""
     mission = load_mission(path)
     print_messages(mission.warnings)
+    py_trees.blackboard.Blackboard.clear()  # one mission per blackboard (the store is process-wide)
     out = out or default_out_dir(mission.name)
     context = MissionContext(machine=mission.machine)
     built = build_tree(mission.tree, context)
@@ -121,14 +164,36 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
     context.bind(backend, instances)
     settings = RunSettings(mission.spec.executive.tick_rate_hz, mission.spec.executive.max_duration_s)
     report = _report(mission, "error", "", backend_label, seed, built, [])
-    outcome = run_tree(built.root, backend, settings, handle_signals=handle_signals,
-                       before_first_tick=lambda: seed_blackboard(mission))
+    truth = TruthRecorder(backend)
+    mapper = instances.get("mapping")
+    progress = Progress(context.log, lambda: _map_within(mapper, mission), live=progress_display)
+
+    def after_tick(tick: int, now: float) -> None:
+        truth(tick, now)
+        progress(tick, now)
+
+    try:
+        outcome = run_tree(built.root, backend, settings, handle_signals=handle_signals,
+                           before_first_tick=lambda: seed_blackboard(mission), after_tick=after_tick)
+    finally:
+        progress.close()
     _fill(report, outcome)
+    _results(report, mission, backend, mapper, context, truth, out)
+    close = getattr(backend, "close", None)
+    if close is not None:
+        close()
     written = report.write(out)
     where = f" at {outcome.stopped_at['node']}" if outcome.stopped_at else ""
     print(f"{mission.name}: {outcome.status}: {outcome.reason}{where if outcome.status != 'success' else ''} "
           f"({outcome.ticks} ticks, {outcome.machine_s:.1f} s machine time, {outcome.wall_s:.1f} s wall); "
           f"report: {written}")
+    if report.final_error and report.final_error.get("mean_abs_m") is not None:
+        fe, lim = report.final_error, report.limits or {}
+        print(f"final error over the ROI ({fe['source']}): mean {fe['mean_abs_m'] * 100:.1f} cm, "
+              f"p95 {fe['p95_abs_m'] * 100:.1f} cm, {fe['within_tolerance_fraction']:.0%} within "
+              f"{mission.spec.tolerances.final * 100:.0f} cm; peak demand: power "
+              f"{_ratio(lim.get('max_power_ratio'))}, flow {_ratio(lim.get('max_flow_ratio'))} of the limits; "
+              f"pictures: {out / 'elevation.png'}, {out / 'error.png'}")
     if outcome.signum is not None:
         return 128 + outcome.signum
     return EXIT_OK if outcome.status == "success" else EXIT_FAILED

@@ -79,6 +79,7 @@ class RunOutcome:
     stopped_running: list[str] = field(default_factory=list)
     stopped_at: dict[str, str] | None = None
     error: str | None = None
+    tick_wall_ms: list[float] = field(default_factory=list)  # the executive's own work per tick (tree only)
 
 
 class _Recorder:
@@ -160,8 +161,13 @@ def _tip(root: Behaviour, paths: dict[object, str]) -> dict[str, str] | None:
 
 def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
              wall_clock: Callable[[], float] = time.monotonic, handle_signals: bool = True,
-             before_first_tick: Callable[[], None] | None = None) -> RunOutcome:
-    """Run ``root`` against ``backend`` until it ends; the tree and the backend are always stopped."""
+             before_first_tick: Callable[[], None] | None = None,
+             after_tick: Callable[[int, float], None] | None = None) -> RunOutcome:
+    """Run ``root`` against ``backend`` until it ends; the tree and the backend are always stopped.
+
+    ``after_tick(tick, machine_time)`` is called after every tick of the tree (recording,
+    progress display); it must not act on the machine.
+    """
     dt = 1.0 / settings.tick_rate_hz
     recorder = _Recorder(root, wall_clock)
     request = StopRequest()
@@ -170,6 +176,7 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
     status, reason, error = "error", "not started", None
     machine_start = machine_now = 0.0
     faults_seen = 0
+    tick_wall_ms: list[float] = []
     signals = stop_on_signals(request) if handle_signals else _no_signals(request)
     with signals:
         try:
@@ -195,7 +202,11 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
                     status, reason = "stopped", f"backend fault {f.code} from {f.source}: {f.message}"
                     break
                 ticks += 1
+                tick_start = wall_clock()
                 recorder.tick(ticks, machine_now, dt)
+                tick_wall_ms.append((wall_clock() - tick_start) * 1e3)
+                if after_tick is not None:
+                    after_tick(ticks, machine_now)
                 if root.status == Status.SUCCESS:
                     status, reason = "success", "the tree succeeded"
                     break
@@ -221,7 +232,8 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
         status=status, reason=reason, ticks=ticks, machine_s=machine_now - machine_start,
         wall_s=wall_clock() - wall_start, signum=request.signum,
         behaviours=list(recorder.stats.values()), history=recorder.history, history_truncated=recorder.truncated,
-        faults=all_faults, stopped_running=[recorder.paths[n.id] for n in stopped], stopped_at=tip, error=error)
+        faults=all_faults, stopped_running=[recorder.paths[n.id] for n in stopped], stopped_at=tip, error=error,
+        tick_wall_ms=tick_wall_ms)
 
 
 @contextmanager

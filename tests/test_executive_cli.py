@@ -88,7 +88,7 @@ def test_plugins_lists_every_family(capsys, fakes):
     for family in ["mapping", "planning", "mpc", "inspection", "backends", "behaviours"]:
         assert re.search(rf"^{family} \(earthcut\.{family}\):$", out, re.M)
     assert "broken_planner  failed to load: ZeroDivisionError: division by zero" in out
-    assert re.search(r"^  MoveBase +not built yet \(issue: base moves", out, re.M)
+    assert re.search(r"^  Inspect +not built yet \(issue: landscape inspection", out, re.M)
     assert re.search(r"^  Wait +built -- wait on the machine's clock", out, re.M)
 
 
@@ -182,14 +182,14 @@ def test_run_a_tree_of_built_leaves(capsys, fakes, tmp_path):
 
 def test_run_refuses_unbuilt_leaves_and_says_so(capsys, fakes, tmp_path):
     out = tmp_path / "run"
-    rc, stdout, err = run_cli(capsys, "run", str(MISSIONS / "quick.yaml"), "--out", str(out))
+    rc, stdout, err = run_cli(capsys, "run", str(MISSIONS / "slope45.yaml"), "--out", str(out))
     assert rc == 3
-    assert "6 leaves of this tree are not built yet:" in err
-    assert "  MoveBase: not built yet (issue: base moves (crawler drive and relocalisation))" in err
+    assert "2 leaves of this tree are not built yet:" in err
+    assert "  Inspect: not built yet (issue: landscape inspection (multi-view stereo))" in err
     assert "NormalDig" in stdout  # the tree is shown
     report = read_report(out)
     assert report["status"] == "not_run" and "not built yet" in report["reason"]
-    assert {u["leaf"] for u in report["unbuilt"]} >= {"MoveBase", "NormalDig", "TipGrade", "CalibrationLoaded"}
+    assert {u["leaf"] for u in report["unbuilt"]} == {"Inspect", "InspectionPassed"}
     assert "UpdateLandscape" not in {u["leaf"] for u in report["unbuilt"]}  # built: the mapping plugin exists
     assert FakeBackend.instances == []  # nothing was started
 
@@ -205,18 +205,37 @@ def test_run_refuses_a_backend_that_fails_to_load(capsys, tmp_path):
     assert read_report(tmp_path / "run")["missing"][0].startswith("backend 'sim' is installed but failed")
 
 
+UNBUILT_TREE = """
+tree:
+  root:
+    Parallel:
+      name: Mission
+      policy: success_on_selected
+      selected: [Task]
+      children:
+        - UpdateLandscape
+        - Sequence:
+            name: Task
+            children:
+              - BackendHealthy
+              - Inspect: {swing_range: 60, boom_angle: 20, stereo_pairs: 8}
+"""
+
+
 def test_run_allow_unbuilt_records_where_it_stopped(capsys, tmp_path):
-    """On the real sim backend and mapping plugin: the map updates, then preflight meets an unbuilt leaf."""
+    """On the real sim backend and mapping plugin: the map updates, then the task meets an unbuilt leaf."""
     out = tmp_path / "run"
-    rc, stdout, _ = run_cli(capsys, "run", str(MISSIONS / "quick.yaml"), "--out", str(out), "--allow-unbuilt")
+    path = mission_with_tree(tmp_path, UNBUILT_TREE, "{kind: sim}")
+    rc, stdout, _ = run_cli(capsys, "run", str(path), "--out", str(out), "--allow-unbuilt")
     assert rc == 1
     report = read_report(out)
     assert report["status"] == "failure" and report["ticks"] == 1
-    assert report["stopped_at"]["feedback"].startswith("not built yet: CalibrationLoaded")
+    assert report["stopped_at"]["feedback"].startswith("not built yet: Inspect")
     failed = {h["node"] for h in report["history"] if h["new"] == "FAILURE"}
-    assert "Mission/Task/Preflight/CalibrationLoaded?" in failed
+    assert "Mission/Task/Inspect" in failed
     landscape = next(b for b in report["behaviours"] if b["node"] == "Mission/UpdateLandscape")
     assert landscape["ticks"] == 1 and landscape["failures"] == 0 and report["error"] is None
+    assert report["final_error"]["source"] == "true_terrain"  # the results are there even for a failed run
     assert "failure" in stdout
 
 

@@ -37,7 +37,7 @@ def test_the_installed_entry_points_match_pyproject():
 def test_every_declared_behaviour_is_a_leaf_named_like_its_class():
     registry = Registry()
     names = registry.names("behaviours")
-    assert {"MoveBase", "NormalDig", "TipGrade", "Inspect", "Wait", "EstopClear"} <= set(names)
+    assert {"MoveBase", "PlanCycle", "Approach", "Cut", "Lift", "Convey", "Dump", "Inspect", "Wait", "EstopClear"} <= set(names)
     for name in names:
         cls = registry.load("behaviours", name)
         assert issubclass(cls, Leaf) and cls.__name__ == name

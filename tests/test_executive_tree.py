@@ -109,23 +109,23 @@ def test_every_node_type_builds_the_py_trees_node(registry):
     assert guard.decorated.kind == "MoveBase" and guard.decorated.ports["target"] == "/demo/where"
     assert isinstance(choice, py_trees.composites.Selector) and choice.memory  # memory defaults to true
     assert inspect.config.boom_angle == pytest.approx(math.radians(20.5))
-    assert {u.kind for u in built.unbuilt} == {"MoveBase", "Inspect"}
-    assert built.required_plugins() == {"mapping", "inspection"}
+    assert {u.kind for u in built.unbuilt} == {"Inspect"}
+    assert built.required_plugins() == {"inspection"}
 
 
 def test_unbuilt_leaves_say_where_they_are_written(registry):
     built = build(EVERY_KIND, registry)
-    [move] = [u for u in built.unbuilt if u.kind == "MoveBase"]
-    assert move.where == "tree.yaml:28:26" and "base moves" in move.issue
+    [inspect] = [u for u in built.unbuilt if u.kind == "Inspect"]
+    assert inspect.where == "tree.yaml:31:17" and "landscape inspection" in inspect.issue
 
 
 def test_an_unbuilt_leaf_fails_on_its_first_tick_and_says_why(registry):
-    built = build("tree:\n  root: MoveBase\n", registry)
+    built = build("tree:\n  root: {Inspect: {swing_range: 60, boom_angle: 20, stereo_pairs: 8}}\n", registry)
     leaf = built.root
     assert isinstance(leaf, Unbuilt)
     leaf.tick_once()
     assert leaf.status == Status.FAILURE
-    assert leaf.feedback_message == "not built yet: MoveBase (issue: base moves (crawler drive and relocalisation))"
+    assert leaf.feedback_message == "not built yet: Inspect (issue: landscape inspection (multi-view stereo))"
 
 
 def test_timeout_counts_machine_time(registry, machine):
@@ -202,16 +202,17 @@ def test_slope45_default_tree_is_the_whole_task(registry):
     built = build_tree(mission.tree, registry=registry)
     text = text_tree(built.root)
     for expected in ["Preflight", "SafetyGuard", "ForEachBaseLocation", "MoveBase", "RedigUntilInspectionPasses",
-                     "(Retry, num_failures=3)", "UntilWithinTolerance", "(Retry, num_failures=80)", "DigCycle",
-                     "(Selector, memory=True)", "TipGrading", "WithinTipGradingThreshold?  (threshold=0.5)",
-                     "TipGrade", "NormalDig", "WithinTolerance?  (tolerance=0.1)", "Inspect  (swing_range=60",
-                     "InspectionPassed?", "Report", "UpdateLandscape"]:
+                     "(Retry, num_failures=3)", "DigUntilWithinTolerance", "(Retry, num_failures=80)", "DigCycle",
+                     "(Selector, memory=True)", "TipGrading", "WithinTipGradingThreshold?", "TipGrade", "NormalDig",
+                     "PlanCycle  (profile=tip_grading)", "PlanCycle  (profile=normal_digging)", "Approach", "Cut",
+                     "Lift", "Convey", "Dump", "WithinTolerance?", "Inspect  (swing_range=60", "InspectionPassed?",
+                     "Report", "UpdateLandscape", "EstimateState", "MapCoversRoi"]:
         assert expected in text, expected
     names = [n.name for n in built.root.iterate()]
     # inspection after digging, and a failed inspection re-enters digging: both under the inspection Retry
     retry = next(n for n in built.root.iterate() if n.name == "RedigUntilInspectionPasses")
     inner = [n.name for n in retry.iterate()]
-    assert inner.index("UntilWithinTolerance") < inner.index("Inspect") < inner.index("InspectionPassed?")
+    assert inner.index("DigUntilWithinTolerance") < inner.index("Inspect") < inner.index("InspectionPassed?")
     assert names.count("MoveBase") == 1
 
 

@@ -57,6 +57,30 @@ def test_slope_correction_removes_the_bias_of_one_sided_cells():
     assert rms(flat_on) < rms(flat_off) + 0.001  # and no harm on level ground
 
 
+def test_slope_correction_does_not_feed_itself_on_a_ring_along_a_cell_edge():
+    """Level ground seen only by a ring of points along the edge between two rows of cells (beside the crawler).
+
+    A one-sided gradient there uses the cell's own estimate: a difference between the
+    rows tilts it, which moves each row's points away from the other, and the noise
+    accumulates (measured: pairs at +-5..10 cm on the simulator). Known answer: the
+    ground is at 0 and each cell is the average of ~hundreds of 3 cm points.
+    """
+    mp = ms.mapper()
+    cell = mp.grid.cell
+    x0, y0 = np.array(mp.grid.origin) + np.array([100, 80]) * cell
+    rng = np.random.default_rng(5)
+    for k in range(60):
+        n = 200
+        xy = np.column_stack([x0 + rng.uniform(0.0, 12 * cell, n), y0 + cell + rng.uniform(-0.01, 0.01, n)])
+        points = np.column_stack([xy, rng.normal(0.0, 0.03, n)])
+        mp.update([_scan_at(points, 0.1 * (k + 1))], time=0.1 * (k + 1))
+    est = mp.estimate()
+    seen = est.known()
+    assert seen.sum() >= 24 and seen[79:83, 99:113].sum() == seen.sum()  # the two rows only
+    # ~8 points per cell and update: within a centimetre (seeds 0-5: 0.5-0.6 cm; one-sided gradients: 1.5-2.3 cm)
+    assert np.abs(est.heights[seen]).max() < 0.01
+
+
 def test_map_fusion_matches_equation_2_in_closed_form():
     mp = ms.mapper(q_walk=0.0, air_band=None)
     cell = mp.grid.cell

@@ -31,6 +31,45 @@ def test_body_rejection_finds_exactly_the_points_inside_the_grown_boxes(swing_de
     np.testing.assert_array_equal(found, expected)
 
 
+@pytest.mark.parametrize("base", [BasePose(), BasePose(x=3.0, y=-2.0, z=0.5, yaw=0.7)])
+def test_swing_swept_crawler_holds_every_turn_of_it_and_little_more(base):
+    """The crawler's box turned through +-6 deg about the swing axis: a brute-force check on a fine grid of turns."""
+    machine = ms.machine()
+    boxes = machine.body_boxes(ms.raised_pose(20.0), base)
+    fixed = np.array([link == "base" for link in machine.bodies.links])
+    angle, margin = np.radians(6.0), 0.15
+    swept = rejection.swing_turned(boxes, fixed, base, angle, margin)
+    assert len(swept.centres) == 8  # 8 turned copies of the crawler
+    crawler = int(np.flatnonzero(fixed)[0])
+    centre, rotation, half = boxes.centres[crawler], boxes.rotations[crawler], boxes.half_extents[crawler]
+    axis = np.array([base.x, base.y, 0.0])
+
+    def turned(points: np.ndarray, t: float) -> np.ndarray:  # about the swing axis, by t
+        c, s = np.cos(t), np.sin(t)
+        return (points - axis) @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) + axis
+
+    def distance_to_box(points: np.ndarray, grow: float) -> np.ndarray:  # Euclidean, 0 inside
+        outside = np.maximum(np.abs((points - centre) @ rotation) - (half + grow), 0.0)
+        return np.linalg.norm(outside, axis=1)
+
+    rng = np.random.default_rng(4)
+    # every point of the grown crawler box, turned by any angle in the range, is rejected
+    local = rng.uniform(-1.0, 1.0, (20_000, 3)) * (half + margin)
+    inside = local @ rotation.T + centre
+    for t in rng.uniform(-angle, angle, 12):
+        assert swept.contains_xyz(*turned(inside, t).T.copy()).all()
+    # and a rejected point that no other box holds lies within the sampling gap of some turn of the grown box
+    around = rng.uniform([-4.5, -4.5, -0.3], [4.5, 4.5, 1.4], (60_000, 3)) @ boxes.rotations[crawler].T + axis
+    others = boxes.contains(around, margin)
+    hit = swept.contains_xyz(*around.T.copy()) & ~others
+    nearest = np.min([distance_to_box(turned(around[hit], -t), margin) for t in np.linspace(-angle, angle, 241)],
+                     axis=0)
+    assert hit.sum() > 1000
+    assert nearest.max() <= rejection.SWING_SAMPLE_GAP * np.sqrt(3) + 1e-9  # at most the copies' growth
+    # with no angle, no copies (the model's boxes alone)
+    assert rejection.swing_turned(boxes, fixed, base, 0.0, margin) is None
+
+
 def test_batched_boxes_equal_one_by_one():
     machine = ms.machine()
     qs = [ms.raised_pose(s) for s in (-10.0, 0.0, 25.0)]

@@ -3,7 +3,8 @@
 Every file under ``tests/data/missions/`` holds one mistake and ends with the messages
 it must produce, as comments ``# expect: FILE:LINE:COL: field.path: message start``
 (FILE relative to the mission's folder). The plugins and the sim backend are stood in
-for by fakes (``executive_fakes``), so the checks do not depend on unfinished plugins.
+for by fakes (``executive_fakes``), so the checks do not depend on unfinished plugins —
+except ``kalman_grid``, whose grid extent the loader fills and checks against the ROI.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from executive_fakes import fake_registry
 
 from earthcut.executive.cli import main
 from earthcut.executive.registry import using
+from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
 
 DATA = Path(__file__).parent / "data" / "missions"
 CASES = sorted(DATA.glob("*.yaml"))
@@ -40,6 +42,7 @@ def expectations(path: Path) -> list[tuple[str, str]]:
 @pytest.fixture(autouse=True)
 def registry():
     with using(fake_registry()) as reg:
+        reg.add("mapping", "kalman_grid", KalmanGridMapper)
         yield reg
 
 

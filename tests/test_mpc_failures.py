@@ -74,7 +74,7 @@ def test_infeasible_qp_stops_safely(machine, setting, monkeypatch, kind):
     plugin = OsqpMpc(machine)
     lo, hi = machine.length_min, machine.length_max
 
-    def broken(times, q0, pressures):
+    def broken(times, q0, v0, pressures):
         n = len(times) - 1
         if kind == "contradictory":  # lower bounds above upper bounds: caught before the solver
             return np.tile(hi + 0.1, (n, 1)), np.tile(lo, (n, 1)), False

@@ -32,8 +32,9 @@ def test_sparse_pattern_puts_each_block_in_its_slots():
 def test_layout_sizes():
     lay = QpLayout(150)
     assert lay.n_var == 4 * 151 + 8 * 150
-    assert lay.n_con == 4 + 4 * 150 + 150 + 150 + 3 * 150 + 8 * 150
-    assert lay.A.nnz == 4 + 16 * 150 + 16 * 150 + 3 * 150 + 8 * 150
+    assert lay.n_con == 4 + 4 * 150 + 150 + 150 + 3 * 150 + 8 * 150 + 4 * 150  # ... + ramp rows
+    # init, dynamics (incl. the previous step's velocity), flow and power, strokes, bounds, ramps
+    assert lay.A.nnz == 4 + (16 * 150 + 8 * 149) + 16 * 150 + 3 * 150 + 8 * 150 + (8 * 150 + 8 * 149)
     assert lay.P.nnz == 10 * 151 + 8 * 150  # upper triangle of each state's 4 x 4 block, input diagonals
     z = np.arange(lay.n_var, dtype=float)
     assert np.array_equal(lay.join(*lay.split(z)), z)
@@ -56,7 +57,8 @@ def problem(machine):
     reference = scenarios.dig_cycle(1)
     q0 = reference.q[0] + np.array([0.02, -0.03, 0.05, 0.01])
     pressures = scenarios.digging_load(1)(3.0)
-    return builder.build(builder.time_grid(0.1), q0, pressures, reference, 0.1), pressures
+    v0 = np.array([0.1, 0.02, -0.03, 0.05])  # moving already
+    return builder.build(builder.time_grid(0.1), q0, pressures, reference, 0.1, v0=v0), pressures
 
 
 def test_rows_compute_flow_power_strokes_and_dynamics(machine, problem):
@@ -67,16 +69,49 @@ def test_rows_compute_flow_power_strokes_and_dynamics(machine, problem):
     A = lay.A.matrix(values.Ax)
     rng = np.random.default_rng(1)
     u = rng.uniform(-1, 1, (problem.steps, 4)) * hyd.velocity_max
-    q = rollout(problem.q0, u, problem.step_lengths)
+    q = rollout(problem.q0, u, problem.step_lengths, problem.v0, problem.time_constant)
     z = lay.join(q - problem.q0, *split_velocity(u))
     row = A @ z
     r = lay.rows
-    assert np.allclose(row[r.init], 0.0) and np.allclose(row[r.dyn], 0.0, atol=1e-12)
+    assert np.allclose(row[r.init], 0.0) and np.allclose(row[r.dyn], values.l[r.dyn], atol=1e-12)
+    assert np.array_equal(values.l[r.dyn], values.u[r.dyn])
+    # ramp rows: u_k - g u_{k-1} in units of the velocity limit, the measured velocity's part in the bounds
+    previous = np.vstack([problem.v0, u[:-1]])
+    ramp = (u - problem.ramp_gain * previous) / hyd.velocity_max
+    offset = np.zeros_like(ramp)
+    offset[0] = problem.ramp_gain[0] * problem.v0 / hyd.velocity_max
+    assert np.allclose(row[r.ramp] - offset, ramp)
+    a = 1 - np.exp(-problem.step_lengths / hyd.time_constant)
+    assert np.allclose(problem.ramp_max[:, 1:], a[:, None] * hyd.velocity_max[1:])  # |valve reference| <= vmax
+    assert np.allclose(problem.ramp_max[:, 0], np.radians(30.0) * problem.step_lengths)  # swing: 30 deg/s^2
     assert np.allclose(row[r.flow], hyd.pump_flow(u) / hyd.pump_flow_max)
     assert np.allclose(row[r.power], hyd.power(u, pressures) / hyd.power_max)
     assert np.allclose(row[r.stroke], q[1:, 1:] - problem.q0[1:])
     assert np.allclose(row[r.bound_up] - row[r.bound_um], u / hyd.velocity_max)
     assert np.all(values.l <= values.u)
+
+
+def test_prediction_is_the_valve_lag(machine, problem):
+    """The model's states are those of a first-order lag driven by the valve references, integrated finely."""
+    problem, _ = problem
+    tau = machine.hydraulics.time_constant
+    rng = np.random.default_rng(5)
+    u = rng.uniform(-1, 1, (problem.steps, 4)) * machine.hydraulics.velocity_max
+    q = rollout(problem.q0, u, problem.step_lengths, problem.v0, tau)
+    # the references that take the velocity from u[k-1] to u[k] over step k through the lag
+    a = 1 - np.exp(-problem.step_lengths / tau)
+    previous = np.vstack([problem.v0, u[:-1]])
+    reference = (u - (1 - a)[:, None] * previous) / a[:, None]
+    fine = 400  # sub-steps per step, exact exponential per sub-step: position by the trapezoid rule
+    x, v = problem.q0.copy(), problem.v0.copy()
+    for k in range(12):
+        h = problem.step_lengths[k] / fine
+        for _ in range(fine):
+            v_next = reference[k] + (v - reference[k]) * np.exp(-h / tau)
+            x += 0.5 * h * (v + v_next)
+            v = v_next
+        assert np.allclose(v, u[k], atol=1e-9)
+        assert np.allclose(x, q[k + 1], atol=1e-6)
 
 
 def test_objective_is_the_tracking_cost(machine, problem):
@@ -124,7 +159,7 @@ def test_warm_start_carries_the_plan_over_to_the_next_grid(machine):
     rng = np.random.default_rng(4)
     u = rng.normal(size=(150, 4))
     q0 = np.array([0.0, 3.0, 4.0, 2.5])
-    q = rollout(q0, u, np.diff(old_times))
+    q = rollout(q0, u, np.diff(old_times))  # the integrator model (WarmStarter without a lag)
     previous = Solution(old_times, lay.join(q - q0, *split_velocity(u)), rng.normal(size=lay.n_con))
     new_times = time_grid(0.3, 0.04, 150)  # first step 0.30-0.32 lies in the old step 0.28-0.32
     q_new = np.interp(0.3, old_times, q[:, 1])

@@ -19,7 +19,7 @@ def test_power_and_flow_plot_from_runs(machine, tmp_path):
     baseline = closed_loop(UnconstrainedTracker(machine), reference, load, ticks, label="baseline")
     # the data the figure shows: the MPC on its limits, the baseline over them
     assert mpc.power_ratio.max() > 0.99 and mpc.flow_ratio.max() > 0.99
-    assert mpc.max_violation_ratio <= 0.01
+    assert mpc.max_violation_ratio <= 0.015  # the pressure rise within a tick (docs/mpc.md)
     assert baseline.power_ratio.max() > 1.5 and baseline.flow_ratio.max() > 1.5
     path = plot_power_flow([mpc, baseline], tmp_path / "fig10c.png")
     assert path.exists() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -9,6 +9,7 @@ import pydantic
 import pytest
 
 from earthcut.model.messages import ActuatorCommand, MachineState
+from earthcut.model.trajectory import Trajectory
 from earthcut.plugins.mpc import scenarios
 from earthcut.plugins.mpc.base import MpcPlugin
 from earthcut.plugins.mpc.baseline import UnconstrainedTracker
@@ -43,7 +44,11 @@ def test_step_returns_a_plan_and_a_command(machine):
     plan = result.trajectory
     assert plan.times[0] == 5.0 and plan.q.shape == (51, 4) and plan.u.shape == (50, 4)
     assert np.allclose(plan.q[0], reference.q[0])
-    assert np.allclose(result.command, (plan.sample(5.1) - plan.q[0]) / 0.1)
+    # the command is the valve reference whose first-order lag tau, held over the tick, lands on the
+    # plan's velocity at its end (from the state's rates, zero here)
+    assert np.allclose(plan.rate[0], 0.0)
+    e = np.exp(-0.1 / machine.hydraulics.time_constant)
+    assert np.allclose(result.command * (1 - e) + e * plan.rate[0], plan.velocity_at(5.1))
     assert result.flow_use.shape == (50,) and -1e-3 <= result.flow_margin <= 1  # at the limit, to eps
     message = result.actuator_command()
     assert isinstance(message, ActuatorCommand) and message.hold == 0.1 and message.time == 5.0
@@ -72,3 +77,21 @@ def test_the_dig_cycle_scenario_lies_inside_the_default_strokes(machine):
     """A reference beyond a stroke end is handled (clipped) but is not what the bench should time."""
     q = scenarios.dig_cycle(1).q
     assert np.all(q[:, 1:] >= machine.length_min) and np.all(q[:, 1:] <= machine.length_max)
+
+
+def test_the_plan_starts_from_the_states_rates_and_keeps_the_swing_acceleration(machine):
+    """A state swinging at 20 deg/s, a reference standing still: the plan brakes at 30 deg/s^2."""
+    plugin = OsqpMpc(machine, OsqpMpc.Config(horizon=3.0))
+    q = machine.mid_stroke()
+    rate = np.array([np.radians(20.0), 0.0, 0.0, 0.0])
+    still = Trajectory(np.array([0.0]), q[None, :])
+    pressures = scenarios.light_load(100.0)(0.0)
+    result = plugin.track(MachineState(time=0.0, q=q, q_rate=rate, pressures=pressures), still, 0.0)
+    assert result.ok
+    plan = result.trajectory
+    assert np.allclose(plan.rate[0], rate)
+    change = np.abs(np.diff(plan.rate[:, 0])) / np.diff(plan.times)
+    assert change.max() <= np.radians(30.0) * 1.05  # to OSQP's tolerance on the ramp rows
+    # braking from 20 deg/s at 30 deg/s^2 takes 0.67 s and 6.7 deg: the plan overshoots that much, no less
+    overshoot = np.degrees(plan.q[:, 0].max() - q[0])
+    assert overshoot == pytest.approx(20.0**2 / (2 * 30.0), rel=0.1)

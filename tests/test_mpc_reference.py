@@ -1,8 +1,9 @@
 """The OSQP build solves the same QP as an independent cvxpy formulation of the tracking problem.
 
 The cvxpy problem is written from the physics (hydraulic areas and power
-coefficients from the machine model, the tip Jacobian from the kinematics at the
-problem's linearisation states) in absolute coordinates with plain constraints,
+coefficients from the machine model, the valve lag and swing acceleration from the
+machine file, the tip Jacobian from the kinematics at the problem's linearisation
+states) in absolute coordinates with plain constraints,
 and solved with Clarabel — sharing none of the OSQP build's index maps, deviation
 coordinates or row scaling. Both must give the same optimal inputs.
 """
@@ -34,7 +35,21 @@ def reference_inputs(machine, problem, pressures, cost_space: str) -> np.ndarray
     x = cp.Variable((n + 1, 4))
     up = cp.Variable((n, 4), nonneg=True)
     um = cp.Variable((n, 4), nonneg=True)
-    constraints = [x[0] == problem.q0, x[1:] == x[:-1] + cp.multiply(h[:, None], up - um)]
+    # the valve lag: velocity u_k at the end of step k, u_{-1} the start's; the exact first-order lag
+    # moves c u_k + (h - c) u_{k-1} over the step, c = h / a - tau, a = 1 - exp(-h / tau)
+    tau = hyd.time_constant
+    a = 1.0 - np.exp(-h / tau)
+    c = h / a - tau
+    u = up - um
+    previous = cp.vstack([problem.v0[None, :], u[:-1]])
+    constraints = [x[0] == problem.q0,
+                   x[1:] == x[:-1] + cp.multiply(c[:, None], u) + cp.multiply((h - c)[:, None], previous)]
+    if problem.constrained:
+        # the valve references stay within the velocity limits; the swing accelerates at <= 30 deg/s^2
+        accel = np.radians(machine.spec.swing.max_acceleration)
+        constraints += [cp.abs(u[:, 0] - previous[:, 0]) <= accel * h,
+                        cp.abs(u[:, 1:] - cp.multiply((1 - a)[:, None], previous[:, 1:]))
+                        <= np.outer(a, hyd.velocity_max[1:])]
     if problem.constrained:
         plus, minus = hyd.power_coefficients(pressures)
         constraints += [
@@ -74,7 +89,7 @@ def tick_after(machine, plugin, reference, load, ticks: int, q0=None):
     for i in range(ticks):
         t = 0.1 * i
         pressures = load(t)
-        result = plugin.step(t, plant.q, pressures, reference, t)
+        result = plugin.step(t, plant.q, pressures, reference, t, q_rate=plant.rate)
         plant.hold(result.command, 0.1)
     return result, pressures
 
@@ -108,8 +123,11 @@ def test_start_outside_stroke_matches_cvxpy(machine):
     reference, pressures = scenarios.gentle_motion(machine), scenarios.light_load(150.0)(0.0)
     assert plugin.step(0.0, q0, pressures, reference, 0.0).ok
     result = solved_tightly(machine, plugin.last_problem)
-    # the relaxed stroke bounds make both cylinders move back in from the first step
-    assert min(plugin.last_problem.stroke_lo[0, 0] - q0[1], q0[3] - plugin.last_problem.stroke_hi[0, 2]) > 0
+    # the relaxed stroke bounds make both cylinders move back in once the valves have opened (after the
+    # lag tau: the bound is the path q0 -/+ s tau +/- s t of reversing at the recovery speed s)
+    problem = plugin.last_problem
+    later = (problem.times[1:] - problem.times[0]) >= 2 * machine.hydraulics.time_constant
+    assert min(problem.stroke_lo[later, 0].min() - q0[1], q0[3] - problem.stroke_hi[later, 2].max()) > 0
     expected = reference_inputs(machine, plugin.last_problem, pressures, "tip")
     assert np.abs(result.trajectory.u - expected).max(axis=0) / machine.hydraulics.velocity_max == \
         pytest.approx(0.0, abs=1e-4)
@@ -139,6 +157,8 @@ def test_default_tolerances_give_the_reference_command(machine, ticks):
     result, pressures = tick_after(machine, plugin, reference, load, ticks)
     problem = plugin.last_problem
     expected = reference_inputs(machine, problem, pressures, "tip")
-    plan = LocalTrajectory(problem.times, rollout(problem.q0, expected, problem.step_lengths), expected)
+    tau = problem.time_constant
+    plan = LocalTrajectory(problem.times, rollout(problem.q0, expected, problem.step_lengths, problem.v0, tau),
+                           expected, np.vstack([problem.v0, expected]), tau)
     error = np.abs(result.command - plan.mean_input(plugin.config.tick)) / machine.hydraulics.velocity_max
     assert error.max() < 5e-3

@@ -7,7 +7,10 @@ time (so the linear interpolation the MPC tracks is checked, not just the knots)
 builds the ground after the cut itself from the phase-2 cutting-edge trace.
 
 Tolerances (stated in docs/planning.md): target 2 cm; ground contact 5 cm (height-map
-interpolation vs the exact terrain); cutting angle 2 deg; tip grading 3 cm.
+interpolation vs the exact terrain); cutting angle 2 deg; tip grading 3 cm. Time allocation:
+no segment beyond the reference velocities, ``pump_margin`` of the pump flow or of the
+hydraulic power at the phase's nominal pressure (flow from the cylinder bores by hand), and
+each at one of these limits.
 """
 
 from __future__ import annotations
@@ -21,12 +24,15 @@ from earthcut.bench.planning import Case, landscape_suite  # noqa: F401  (the sh
 from earthcut.model import BasePose, GridSpec
 from earthcut.model.terrain import PlaneTerrain, heights
 from earthcut.model.trajectory import Trajectory
+from earthcut.plugins.planning.config import PlannerConfig
 
 TARGET_TOL = 0.02
 GROUND_TOL = 0.05
 ANGLE_TOL = np.radians(2.0)
 GRADING_TOL = 0.03
 LANE_BIN = 0.02
+#: the flow and power limits time allocation must keep (the planner's defaults, which the tests plan with)
+LIMITS = PlannerConfig()
 
 
 # ---------------------------------------------------------------------- the checker
@@ -148,6 +154,18 @@ def cutting_angles(machine, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return angle, pose.tip
 
 
+def oil_demand(machine, velocity: np.ndarray, pressure: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pump flow [m^3/s] and hydraulic power [W] of actuator velocities ``(K, 4)`` at one supply pressure:
+    the head (swing: motor) area feeds an extension, the rod area a retraction."""
+    spec = machine.spec
+    cyl = (spec.cylinders.boom, spec.cylinders.stick, spec.cylinders.bucket)
+    head = np.array([spec.swing.displacement] + [c.count * np.pi * (c.bore_mm / 1e3) ** 2 / 4 for c in cyl])
+    rod = np.array([spec.swing.displacement]
+                   + [c.count * np.pi * ((c.bore_mm / 1e3) ** 2 - (c.rod_mm / 1e3) ** 2) / 4 for c in cyl])
+    flow = np.where(velocity >= 0.0, head, rod) * np.abs(velocity)
+    return flow.sum(axis=1), flow.sum(axis=1) * pressure
+
+
 def check_plan(machine, case: Case, plan) -> Report:
     """Every geometric constraint of a dig cycle, checked from the model and the true terrain."""
     rep = Report()
@@ -157,17 +175,23 @@ def check_plan(machine, case: Case, plan) -> Report:
     lo, hi = machine.spec.bucket.cutting_angle
     # continuity and time allocation
     prev = case.start_q(machine)
-    for traj in plan.phases:
+    hyd = machine.hydraulics
+    for index, traj in enumerate(plan.phases):
         if not np.allclose(traj.q[0], prev, atol=1e-6):
             rep.add("continuity", f"{traj.label} does not start where the previous phase ended")
         prev = traj.q[-1]
         dq = np.abs(np.diff(traj.q, axis=0))
         dt = np.diff(traj.t)
         speed = dq / dt[:, None]
-        if np.any(speed > v_ref * (1 + 1e-6)):
-            rep.add("time", f"{traj.label}: reference velocity exceeded")
+        velocity = np.diff(traj.q, axis=0) / dt[:, None]
+        flow, power = oil_demand(machine, velocity, LIMITS.phase_pressure[index] * 1e5)
+        load = np.stack([np.max(speed / v_ref, axis=1), flow / (LIMITS.pump_margin * hyd.pump_flow_max),
+                         power / (LIMITS.pump_margin * hyd.power_max)], axis=1)
+        for j, what in enumerate(("reference velocity", "pump flow", "hydraulic power")):
+            if np.any(load[:, j] > 1 + 1e-6):
+                rep.add("time", f"{traj.label}: {what} exceeded")
         moving = dt > 1.5e-3
-        if np.any(np.max(speed / v_ref, axis=1)[moving] < 1 - 1e-6):
+        if np.any(np.max(load, axis=1)[moving] < 1 - 1e-6):
             rep.add("time", f"{traj.label}: a segment is slower than it needs to be")
         if not np.all(kin.within_strokes(traj.q, -1e-9)):
             rep.add("stroke", f"{traj.label}: a cylinder leaves its stroke")

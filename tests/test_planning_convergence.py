@@ -25,6 +25,7 @@ from earthcut.model.terrain import PlaneTerrain, SlopeTerrain, UnevenTerrain, he
 from earthcut.model.yamlfile import read_yaml, validate
 from earthcut.plugins.planning import Outcome, ProfileKind
 from earthcut.plugins.planning.planner import ExcavationPlanner
+from earthcut.plugins.planning.time_allocation import allocate
 from test_planning_checker import Case, Cut, HeightMapTerrain, check_plan, dense
 
 FINAL_TOLERANCE = 0.10
@@ -32,8 +33,12 @@ SLOPE45 = Path(__file__).resolve().parents[1] / "missions" / "slope45.yaml"
 
 
 def apply_cut(machine, grid: GridSpec, ground: np.ndarray, base: BasePose, swing: float, plan) -> np.ndarray:
-    """The grid after the planned cut: the bucket's lane lowered to the cutting edge's trace."""
-    q = dense(plan.phase("cut"), 0.02)
+    """The grid after the planned cut: the bucket's lane lowered to the cutting edge's trace.
+
+    The trace is sampled along the path at a density of its own (every 0.02 s at the reference
+    velocities), so that the ground does not depend on how the planner allocates time.
+    """
+    q = dense(allocate(plan.phase("cut").q, machine.hydraulics.reference_velocity), 0.02)
     tips = machine.kinematics.planar(q).tip
     cut = Cut(machine, base, swing, tips)
     xs, ys = grid.centres()

@@ -280,7 +280,8 @@ def test_lift_pose_leaves_the_convey_a_straight_free_segment(machine, planner):
     field = planner.collision_field(heights, GRID, BasePose(), 0.0)
     q_end = np.array([0.0, 3.065, 5.019, 2.145])  # tip at r = 2.05 m, z = 1.33 m, bucket holding
     assert machine.holds_soil(q_end)
-    carry, _ = dump_poses(planner.arm, field, BasePose(), (0.0, 6.5), c.dump_clearance, c.clearance)
+    # a far dump site: the bucket carried out at 6.5 m, well beyond the lifted one
+    carry, _ = dump_poses(planner.arm, field, BasePose(), (0.0, 8.2), c.dump_clearance, c.clearance)
     args = (planner.arm, field, q_end, float(carry[0]), c.lift_clearance, c.clearance)
     plain = lift_pose(*args)
     lifted = lift_pose(*args, carry=carry, spill_margin=c.spill_margin, step=np.asarray(c.astar_step))

@@ -180,3 +180,27 @@ def test_flow_and_power_stay_within_the_pump_limits_while_digging(machine):
             previous = state.pressures
     assert saturated > 100  # the limits were reached
     assert overrun < 200  # overrunning is the exception
+
+
+def test_swing_accelerates_at_the_machine_files_limit(machine):
+    """A step command to 50 deg/s: the cabin's *true* angle speeds up at the file's 30 deg/s^2, not faster.
+
+    The acceleration is measured from second differences of the true swing angle over
+    0.1 s (independent of the rates the sim reports), while the rate ramps up.
+    """
+    b = backend(machine, repose_rate=0.0)
+    b.place_arm(machine.kinematics.ik_one(6.0, 2.0, math.radians(-110.0)))
+    limit = math.radians(machine.spec.swing.max_acceleration)  # 30 deg/s^2 in the file
+    target = math.radians(50.0)
+    swing = [b.true_q[0]]
+    for _ in range(150):  # 1.5 s, the ramp to 50 deg/s takes 1.67 s
+        b.command(ActuatorCommand(b.now(), np.array([target, 0.0, 0.0, 0.0]), hold=0.2))
+        b.advance(0.01)
+        swing.append(b.true_q[0])
+    swing = np.array(swing)
+    window = 10  # 0.1 s
+    accel = (swing[2 * window:] - 2 * swing[window:-window] + swing[:-2 * window]) / (window * 0.01) ** 2
+    assert accel.max() <= limit * 1.02  # never faster than the limit
+    ramp = accel[20:120]  # after the valve has opened, before the target rate is near
+    assert np.all(np.abs(ramp / limit - 1.0) < 0.03)  # and at the limit all along
+    b.close()

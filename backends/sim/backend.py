@@ -265,6 +265,9 @@ class SimBackend(Backend):
         return GroundTruth(time=self.now(), grid=self.terrain.grid, heights=self.terrain.heights.copy(),
                            state=self._true_state(), bucket_soil=self.soil.bucket)
 
+    def true_state(self) -> MachineState:
+        return self._true_state()
+
     def soil_volume(self) -> dict[str, float]:
         """Where the soil is [m^3]: on the grid, in the bucket, in the air, off the grid; and the total."""
         s = self.soil

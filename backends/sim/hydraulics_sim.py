@@ -12,7 +12,7 @@ Each control step (100 Hz) the velocity references go through, in the order oil 
    they exceed the velocity limits, the pump flow or the engine's hydraulic power at
    the current pressures (a load-sensing pump with power control).
 4. **Swing inertia** — the swing rate changes by at most the file's
-   ``max_acceleration``.
+   ``max_acceleration`` (given in deg/s^2 in the file, used in rad/s^2).
 
 Relief is not here: the joints are driven in PyBullet by velocity motors whose force
 limit is the relief pressure on the loaded side (:meth:`ActuatorModel.joint_force_limits`),
@@ -45,7 +45,8 @@ class ActuatorModel:
         self.length_max = machine.length_max
         self.dt = dt
         self.alpha = 1.0 - math.exp(-dt / self.hyd.time_constant)
-        self.swing_accel = machine.spec.swing.max_acceleration
+        # the machine file gives it in deg/s^2 (like every angle there); the joint rates are rad/s
+        self.swing_accel = math.radians(machine.spec.swing.max_acceleration)  # rad/s^2
         hyd = self.hyd
         p, pt = hyd.relief_pressure, hyd.tank_pressure
         self._push = p * hyd.extend_area - pt * hyd.retract_area  # loaded side at relief, other at tank

@@ -4,10 +4,15 @@ Every mistake comes back as a located message (``FILE:LINE:COL: field.path: mess
 in one :class:`ConfigError` — all of them at once where the earlier steps allow it.
 Things that are not the author's mistake but limit what can be checked (a plugin that
 is installed but fails to import, so its config cannot be validated) are warnings.
+
+The map covers the site: a mapping plugin whose config has ``x_range`` and ``y_range``
+gets them from ``site.area`` where the mission leaves them out, and an extent the
+mission gives must cover the ROI (see :func:`_site_extent`, :func:`_check_map_extent`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +37,9 @@ from .schema import Mission, PluginChoice, RectangleRoi
 
 #: name under which a default tree is reported (it has no file)
 DEFAULT_TREE_FILE = "<default tree>"
+
+#: a mapping plugin's config fields for its grid's site-frame extent, by site axis
+MAP_EXTENT_FIELDS = {"x_range": "x", "y_range": "y"}
 
 
 @dataclass(frozen=True)
@@ -207,7 +215,7 @@ def _machine(spec: Mission, located: LocatedData, base_dir: Path, errors: list[L
 
 
 def _validate_config(cls: Any, data: dict[str, Any], path: DataPath, located: LocatedData,
-                     errors: list[Located]) -> Any:
+                     errors: list[Located], filled_note: str = "") -> Any:
     model = getattr(cls, "Config", None)
     if not (isinstance(model, type) and issubclass(model, pydantic.BaseModel)):
         errors.append(located.locate(path, message=f"{cls!r} has no pydantic Config model"))
@@ -217,10 +225,13 @@ def _validate_config(cls: Any, data: dict[str, Any], path: DataPath, located: Lo
             return validate(model, located_at(located, path, data))
         return model.model_validate(data)
     except ConfigError as exc:
-        errors.extend(prefixed(exc.messages, path))
+        for message in prefixed(exc.messages, path):  # the note only where a field of the section is not to blame
+            blamed = tuple(message.path[len(path):len(path) + 1])
+            errors.append(message if blamed else dataclasses.replace(message, message=message.message + filled_note))
         return None
-    except pydantic.ValidationError as exc:  # defaults of the model itself are incomplete
-        errors.append(located.locate(path, message=f"needs a config section: {exc.errors()[0]['msg']}"))
+    except pydantic.ValidationError as exc:  # defaults of the model itself are incomplete, or the filled ones
+        what = "" if filled_note else "needs a config section: "
+        errors.append(located.locate(path, message=f"{what}{exc.errors()[0]['msg']}{filled_note}"))
         return None
 
 
@@ -236,8 +247,44 @@ def _plugin(spec: Mission, located: LocatedData, family: str, registry: Registry
     choice = ref if isinstance(ref, PluginChoice) else PluginChoice(name=ref)
     path: DataPath = ("plugins", family)
     name_path = path + ("name",) if isinstance(ref, PluginChoice) else path
-    return _select(family, choice.name, choice.config, name_path, path + ("config",), located, registry,
-                   errors, warnings)
+    fill = functools.partial(_site_extent, spec, choice.config) if family == "mapping" else None
+    selection = _select(family, choice.name, choice.config, name_path, path + ("config",), located, registry,
+                        errors, warnings, fill)
+    if family == "mapping" and selection is not None and selection.cls is not None:
+        errors.extend(_check_map_extent(spec, located, selection.config, choice.config, path + ("config",)))
+    return selection
+
+
+def _site_extent(spec: Mission, given: dict[str, Any], cls: Any) -> dict[str, Any]:
+    """The extent fields of a mapping plugin's config the mission leaves out, from ``site.area``.
+
+    Why: a map smaller than the site drops every point outside it without a word (a
+    mission moved to x = 10..34 m fused 599 of 30,709 points under the old 40 m default).
+    """
+    model_fields = getattr(getattr(cls, "Config", None), "model_fields", {})
+    if not all(name in model_fields for name in MAP_EXTENT_FIELDS):
+        return {}
+    area = spec.site.area
+    return {name: list(getattr(area, axis)) for name, axis in MAP_EXTENT_FIELDS.items() if name not in given}
+
+
+def _check_map_extent(spec: Mission, located: LocatedData, config: Any, given: dict[str, Any],
+                      config_path: DataPath) -> list[Located]:
+    """An extent the mission gives must cover the ROI (else the map cannot see what the mission digs)."""
+    polygon = roi_polygon(spec)
+    messages = []
+    for name, axis in MAP_EXTENT_FIELDS.items():
+        if name not in given or not hasattr(config, name):
+            continue
+        lo, hi = getattr(config, name)
+        column = polygon[:, 0 if axis == "x" else 1]
+        if column.min() < lo or column.max() > hi:
+            messages.append(located.locate(
+                config_path + (name,),
+                message=f"the map's extent [{lo:g}, {hi:g}] does not cover the ROI ({axis} {column.min():g} to "
+                        f"{column.max():g} m); leave {name} out to map the site area "
+                        f"({axis} {getattr(spec.site.area, axis)[0]:g} to {getattr(spec.site.area, axis)[1]:g} m)"))
+    return messages
 
 
 def _backend(spec: Mission, located: LocatedData, registry: Registry, errors: list[Located],
@@ -248,8 +295,10 @@ def _backend(spec: Mission, located: LocatedData, registry: Registry, errors: li
 
 
 def _select(family: str, name: str, config: dict[str, Any], name_path: DataPath, config_path: DataPath,
-            located: LocatedData, registry: Registry, errors: list[Located],
-            warnings: list[Located]) -> Selection | None:
+            located: LocatedData, registry: Registry, errors: list[Located], warnings: list[Located],
+            fill: Any = None) -> Selection | None:
+    """The chosen class and its validated config; ``fill(cls)`` gives defaults from the mission for what
+    ``config`` leaves out."""
     try:
         cls = registry.load(family, name)
     except UnknownEntry as exc:
@@ -259,7 +308,9 @@ def _select(family: str, name: str, config: dict[str, Any], name_path: DataPath,
         unchecked = "; its config section was not checked" if config else ""
         warnings.append(located.locate(name_path, message=f"warning: {exc}{unchecked}"))
         return Selection(family, name, config, None, exc.reason)
-    validated = _validate_config(cls, config, config_path, located, errors)
+    filled = fill(cls) if fill is not None else {}
+    validated = _validate_config(cls, {**config, **filled}, config_path, located, errors,
+                                 f" (with {', '.join(filled)} from site.area)" if filled else "")
     return Selection(family, name, validated, cls) if validated is not None else None
 
 

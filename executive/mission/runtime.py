@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import py_trees
 
@@ -9,9 +11,11 @@ from earthcut.backends.base import SiteSetup
 from earthcut.behaviours import keys
 from earthcut.model.grid import GridSpec
 from earthcut.model.terrain import heights, rasterize
+from earthcut.model.work_share import WorkShare, work_shares
 
 from .loader import LoadedMission
 from .polygon import grid_inside
+from .schema import Calibration
 
 
 def site_setup(mission: LoadedMission) -> SiteSetup:
@@ -32,6 +36,22 @@ def cut_volume(mission: LoadedMission, cell: float = 0.05) -> float:
     return float(np.clip(cut, 0.0, None).sum() * cell * cell)
 
 
+def mission_shares(mission: LoadedMission) -> list[WorkShare]:
+    """Every base location's share of the ROI and its excavation planes (:mod:`earthcut.model.work_share`)."""
+    return work_shares(mission.roi_polygon(), mission.base_poses(), float(mission.machine.spec.bucket.width))
+
+
+def calibration_settings(mission: LoadedMission) -> Calibration:
+    """The mission's calibration section with the file's path made absolute (relative to the mission file)."""
+    calibration = mission.spec.calibration
+    if calibration.file is None:
+        return calibration
+    path = Path(calibration.file)
+    if not path.is_absolute():
+        path = Path(mission.path).parent / path
+    return calibration.model_copy(update={"file": str(path)})
+
+
 def seed_blackboard(mission: LoadedMission) -> None:
     """Write the mission's data where the leaves' ports expect it (see :mod:`earthcut.behaviours.keys`)."""
     spec = mission.spec
@@ -42,6 +62,8 @@ def seed_blackboard(mission: LoadedMission) -> None:
         keys.TOLERANCES: spec.tolerances,
         keys.INSPECTION: spec.inspection,
         keys.DUMP_SITE: mission.dump_point(),
+        keys.WORK_SHARES: mission_shares(mission),
+        keys.CALIBRATION: calibration_settings(mission),
     }
     for key, value in values.items():
         py_trees.blackboard.Blackboard.set(key, value)

@@ -91,7 +91,12 @@ class InspectionCriteria(_Strict):
 
 
 class Tolerances(_Strict):
-    final: Positive = Field(description="digging at a base location ends when |error| < final everywhere in the ROI [m]")
+    final: Positive = Field(description="digging at a base location ends when |error| <= final over `fraction` of "
+                                        "its share of the ROI, on the map [m]")
+    fraction: float = Field(0.95, gt=0, le=1,
+                            description="share of the base location's ROI cells that must be within `final` on the "
+                                        "map (the map's own error on untouched ground puts a few cells past a tight "
+                                        "tolerance; see docs/missions.md)")
     tip_grading_threshold: Positive = Field(
         description="switch from normal digging to tip grading once the remaining |error| is below this [m]")
     inspection: InspectionCriteria = Field(default_factory=InspectionCriteria)
@@ -183,6 +188,16 @@ class ExecutiveSettings(_Strict):
     max_inspections: int = Field(3, ge=1, description="inspections (and re-digs) per base location before giving up")
 
 
+class Calibration(_Strict):
+    """Where the sensor extrinsics come from (checked by the tree's CalibrationLoaded?)."""
+
+    file: str | None = Field(None, description="calibration file (YAML: sensor -> {xyz, rpy}), relative to the "
+                                               "mission file; leave out for the machine file's nominal mounts")
+    allow_nominal: bool | None = Field(None, description="whether the machine file's nominal extrinsics may be used "
+                                                         "without a calibration file; default: yes in simulation, "
+                                                         "no on a real machine")
+
+
 class TreeSection(_Strict):
     """A task tree written in the file (see docs/missions.md, 'tree'); checked node by node at load."""
 
@@ -218,6 +233,7 @@ class Mission(_Strict):
     plugins: Plugins
     backend: BackendChoice = Field(default_factory=lambda: BackendChoice(kind="sim"))
     executive: ExecutiveSettings = Field(default_factory=ExecutiveSettings)
+    calibration: Calibration = Field(default_factory=Calibration)
     tree: TreeSection | None = Field(None, description="the task tree; leave out for the default excavation tree")
 
     @model_validator(mode="before")

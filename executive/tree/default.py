@@ -9,24 +9,30 @@ locations. The tree is produced as a YAML tree document and parsed like a writte
 one, so ``earthcut tree --format yaml`` shows an author exactly what to start from::
 
     Mission (Parallel: succeeds when Task does)
+    ├── EstimateState                        -- joint-state filter, every tick
     ├── UpdateLandscape                      -- mapping, every tick
     └── Task (Sequence, memory)
-        ├── Preflight: BackendHealthy?, CalibrationLoaded?, TargetReachable?
+        ├── Preflight: BackendHealthy?, CalibrationLoaded?, TargetReachable?, MapCoversRoi
         ├── SafetyGuard (EternalGuard: EstopClear?, SensorsFresh?, WithinWorkspace?)
         │   └── ForEachBaseLocation (ForEach /mission/base_locations)
         │       └── AtBaseLocation (Sequence, memory)
         │           ├── MoveBase
         │           └── RedigUntilInspectionPasses (Retry max_inspections)
         │               └── DigAndInspect (Sequence, memory)
-        │                   ├── UntilWithinTolerance (Retry max_dig_cycles)
-        │                   │   └── DigThenCheck (Sequence, memory)
-        │                   │       ├── DigCycle (Selector, memory)
-        │                   │       │   ├── TipGrading: WithinTipGradingThreshold?, TipGrade
-        │                   │       │   └── NormalDig
-        │                   │       └── WithinTolerance?
+        │                   ├── DigUntilWithinTolerance (Selector, memory)
+        │                   │   ├── WithinTolerance?              -- nothing to do here
+        │                   │   └── DigCycles (Retry max_dig_cycles)
+        │                   │       └── DigThenCheck (Sequence, memory)
+        │                   │           ├── DigCycle (Selector, memory)
+        │                   │           │   ├── TipGrading: WithinTipGradingThreshold?, TipGrade
+        │                   │           │   └── NormalDig
+        │                   │           └── WithinTolerance?
         │                   ├── Inspect
         │                   └── InspectionPassed?      -- failure re-enters digging
         └── Report
+
+    TipGrade / NormalDig (Sequence, memory):
+        PlanCycle(profile), Approach, Cut, Lift, Convey, Dump   -- each phase MPC-tracked
 
 Without an ``inspection:`` section the inspection steps (and their Retry) are left out.
 The DigCycle selector has memory: the choice between tip grading and normal digging is
@@ -50,25 +56,32 @@ def _sequence(name: str, children: list[Any], memory: bool = True) -> dict[str, 
     return {"Sequence": {"name": name, "memory": memory, "children": children}}
 
 
+def _dig_subtree(name: str, profile: str) -> dict[str, Any]:
+    """A dig cycle of one profile: plan it, then its five phases, each a visible node."""
+    return _sequence(name, [{"PlanCycle": {"profile": profile}}, "Approach", "Cut", "Lift", "Convey", "Dump"])
+
+
 def default_tree_document(mission: Mission) -> dict[str, Any]:
-    """The default tree for ``mission`` as a YAML tree document (``{root:, subtrees:}``)."""
-    tol = mission.tolerances
+    """The default tree for ``mission`` as a YAML tree document (``{root:, subtrees:}``).
+
+    Leaf parameters that the mission sets (tolerances, thresholds) are left out: the
+    leaves read them from the mission when they run, so a tree written from this one
+    follows later edits of the mission. Retry counts are the mission's ``executive``
+    limits at the time the tree is made.
+    """
     limits = mission.executive
     dig_cycle = {"Selector": {"name": "DigCycle", "memory": True, "children": [
-        _sequence("TipGrading", [
-            {"WithinTipGradingThreshold": {"threshold": tol.tip_grading_threshold}},
-            "TipGrade",
-        ]),
-        "NormalDig",
+        _sequence("TipGrading", ["WithinTipGradingThreshold", {"Subtree": "TipGrade"}]),
+        {"Subtree": "NormalDig"},
     ]}}
-    until_within_tolerance = {"Retry": {"name": "UntilWithinTolerance", "num_failures": limits.max_dig_cycles,
-                                        "child": _sequence("DigThenCheck", [
-                                            {"Subtree": "DigCycle"},
-                                            {"WithinTolerance": {"tolerance": tol.final}},
-                                        ])}}
+    until_within_tolerance = {"Selector": {"name": "DigUntilWithinTolerance", "memory": True, "children": [
+        "WithinTolerance",
+        {"Retry": {"name": "DigCycles", "num_failures": limits.max_dig_cycles,
+                   "child": _sequence("DigThenCheck", [{"Subtree": "DigCycle"}, "WithinTolerance"])}},
+    ]}}
     if mission.inspection is not None:
         settings = mission.inspection
-        criteria = tol.inspection
+        criteria = mission.tolerances.inspection
         work = {"Retry": {"name": "RedigUntilInspectionPasses", "num_failures": limits.max_inspections,
                           "child": _sequence("DigAndInspect", [
                               until_within_tolerance,
@@ -88,11 +101,14 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
                                                     "target": keys.BASE_LOCATION, "child": per_base}}}}
     task = _sequence("Task", [{"Subtree": "Preflight"}, guard, "Report"])
     root = {"Parallel": {"name": "Mission", "policy": "success_on_selected", "selected": ["Task"],
-                         "synchronise": False, "children": ["UpdateLandscape", task]}}
+                         "synchronise": False, "children": ["EstimateState", "UpdateLandscape", task]}}
     return {
         "root": root,
         "subtrees": {
-            "Preflight": _sequence("Preflight", ["BackendHealthy", "CalibrationLoaded", "TargetReachable"]),
+            "Preflight": _sequence("Preflight", ["BackendHealthy", "CalibrationLoaded", "TargetReachable",
+                                                 "MapCoversRoi"]),
             "DigCycle": dig_cycle,
+            "TipGrade": _dig_subtree("TipGrade", "tip_grading"),
+            "NormalDig": _dig_subtree("NormalDig", "normal_digging"),
         },
     }

@@ -50,6 +50,12 @@ class KalmanGridConfig(PluginConfig):
         None, description="site-frame heights outside which points are dropped [m]")
     body_margin: float = Field(
         0.15, ge=0, description="body boxes are grown by this before rejecting points (ranging noise, model error) [m]")
+    swing_noise_deg: float | None = Field(
+        None, ge=0, le=20, description="1-sigma error of the measured swing angle the scans' poses carry [deg]; "
+                                       "default: the machine file's swing_encoder_noise")
+    swing_sigmas: float = Field(
+        3.0, ge=0, description="the crawler's boxes (which do not swing) are turned through this many sigma of the "
+                               "swing error before rejecting the points of sensors that swing; 0: off")
     air_band: float | None = Field(
         0.3, gt=0, description="points more than this above the lowest return of their cell in the window are "
                                "dropped (dust, falling dirt, the arm) [m]; None: off")

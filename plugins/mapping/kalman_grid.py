@@ -26,6 +26,7 @@ from dataclasses import fields
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from earthcut.model.bodies import BoxSet
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.machine import Machine
@@ -36,7 +37,7 @@ from .cells import locate, transform_rows
 from .config import KalmanGridConfig
 from .fusion import ElevationState, accumulate, count_points, fuse
 from .gating import ChangeDetector, drop_air, gate
-from .rejection import boxes_at, footprint_cells, range_mask
+from .rejection import TurnedBoxes, boxes_at, footprint_cells, range_mask, swing_turned
 from .results import UpdateStats
 from .scratch import Scratch
 from .slope import cell_gradients
@@ -68,6 +69,8 @@ class KalmanGridMapper(MappingPlugin):
         self.changes = ChangeDetector(self.grid.size, cfg.change_sigma, cfg.change_min, cfg.change_min_points,
                                       cfg.change_confirm)
         self._freeze_select = np.array([link in cfg.freeze_links for link in machine.bodies.links], dtype=bool)
+        self._fixed = np.array([link == "base" for link in machine.bodies.links], dtype=bool)  # boxes that do not swing
+        self._turned: tuple[tuple[BasePose, float], TurnedBoxes | None] | None = None
         self._frozen = np.zeros(self.grid.size + 1, dtype=bool)
         self._gradient = np.zeros((2, self.grid.size + 1))  # rise per cell along x and y (slope correction)
         self._gradient_fresh = np.zeros(self.grid.size + 1, dtype=bool)
@@ -107,6 +110,22 @@ class KalmanGridMapper(MappingPlugin):
         except (AttributeError, KeyError):
             lidars = (self.machine.spec.sensors.cabin_lidar, self.machine.spec.sensors.boom_lidar)
             return max(float(lidar.range_noise) for lidar in lidars) ** 2
+
+    def swing_tolerance(self, sensor: str) -> float:
+        """Swing offset [rad] through which the crawler's boxes are turned for this sensor's points.
+
+        ``swing_sigmas`` times the swing's noise (the config's, else the machine file's
+        encoder noise) for a sensor on a link that swings; 0 for one on the crawler. A
+        sensor the machine file does not name is taken to swing.
+        """
+        cfg = self.config
+        sigma = (np.radians(cfg.swing_noise_deg) if cfg.swing_noise_deg is not None
+                 else float(self.machine.spec.sensors.swing_encoder_noise))
+        try:
+            link = self.machine.mount(sensor).link  # type: ignore[union-attr]
+        except (AttributeError, KeyError):
+            link = "cabin"
+        return 0.0 if link == "base" else cfg.swing_sigmas * sigma
 
     def update(self, scans: Sequence[LidarScan], swept_q: ArrayLike | None = None, time: float | None = None,
                base: BasePose | None = None) -> UpdateStats:
@@ -158,7 +177,8 @@ class KalmanGridMapper(MappingPlugin):
         of each (compact scratch views).
 
         Drops points out of range (per sensor, before any other work) and inside the
-        body boxes; points off the grid or beyond the z limits get the spare cell. Adds
+        body boxes (the crawler's turned through the swing's uncertainty,
+        :func:`.swing_turned`); points off the grid or beyond the z limits get the spare cell. Adds
         the footprints of the ``freeze_links`` boxes to ``frozen_parts``.
         """
         cfg, grid, scratch = self.config, self.grid, self._scratch
@@ -186,8 +206,11 @@ class KalmanGridMapper(MappingPlugin):
         # the machine seeing itself (Fig. 4c), and where dust and falling dirt come from
         machine_point = scratch.get("on_machine", n, np.bool_)  # every point is in one scan's slice
         all_boxes = boxes_at(self.machine, [np.asarray(s.q, dtype=float) for s in scans], [s.base for s in scans])
-        for boxes, sl in zip(all_boxes, slices):
+        for scan, boxes, sl in zip(scans, all_boxes, slices):
             machine_point[sl] = boxes.contains_xyz(x[sl], y[sl], z[sl], cfg.body_margin)
+            turned = self._turned_crawler(boxes, scan)
+            if turned is not None:  # the crawler seen through the swing's error
+                machine_point[sl] = turned.contains_xyz(x[sl], y[sl], z[sl], machine_point[sl])
             if self._freeze_select.any():
                 frozen_parts.append(footprint_cells(boxes, self._freeze_select, cfg.freeze_margin, grid))
         keep = np.flatnonzero(~machine_point)
@@ -204,6 +227,14 @@ class KalmanGridMapper(MappingPlugin):
             counts["rejected_range"] += int(np.count_nonzero(outside))
             np.copyto(cell, spare, where=outside)
         return cell, z, dx, dy, v
+
+    def _turned_crawler(self, boxes: BoxSet, scan: LidarScan) -> TurnedBoxes | None:
+        """:func:`.swing_turned` copies of the crawler's boxes for this scan (kept while the base and angle hold:
+        boxes that do not swing do not depend on the configuration)."""
+        key = (scan.base, self.swing_tolerance(scan.sensor))
+        if self._turned is None or self._turned[0] != key:
+            self._turned = (key, swing_turned(boxes, self._fixed, key[0], key[1], self.config.body_margin))
+        return self._turned[1]
 
     def _correct_slope(self, cell: IndexArray, z: FloatArray, dx: FloatArray, dy: FloatArray,
                        count: NDArray[np.float64]) -> None:

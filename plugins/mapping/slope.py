@@ -8,10 +8,21 @@ persistently, since the rings fall the same way scan after scan. Here each point
 is moved along the local gradient of the current estimate to the cell centre,
 ``y' = y - g . (p - c)``, before it is fused; ``(1 + C d^2) v`` still accounts
 for the error of that gradient. The gradient is the central difference of the
-neighbouring estimates (one-sided where a neighbour is unknown, none where both
-are), limited to ``max_slope`` so that a wall or a fresh cut cannot throw points
-far. Computed only for the cells that received points, so the cost follows the
-points, not the map.
+neighbouring estimates, none along an axis where a neighbour is unknown, limited
+to ``max_slope`` so that a wall or a fresh cut cannot throw points far.
+
+Why no one-sided difference at the edge of the seen area: it uses the cell's own
+estimate, and the correction then feeds itself. Two cells seen only through a ring
+of points along their common edge (common beside the crawler) drift apart without
+bound: a difference between them tilts the gradient, which moves the points of
+each away from the other (by half the difference), which the fused estimates keep.
+The central difference leaves out the cell itself; the correction of a point
+(at most half a cell from the centre along each axis) is then at most half the
+neighbours' errors per axis, and the noise no longer accumulates. (Seen on the
+simulator: +-10 cm pairs of cells after 15 s of scans on level ground.)
+
+Computed only for the cells that received points, so the cost follows the points,
+not the map.
 """
 
 from __future__ import annotations
@@ -27,20 +38,14 @@ def _axis_gradient(mean: FloatArray, known: NDArray[np.bool_], cells: IndexArray
                    has_low: NDArray[np.bool_], has_high: NDArray[np.bool_]) -> FloatArray:
     """Rise per cell along one grid axis (``step`` 1 for x, ``nx`` for y) at known ``cells``.
 
-    An unknown (or off-grid) neighbour is replaced by the cell itself, which turns the
-    central difference into a one-sided one, or into 0 without either neighbour.
+    The central difference of the two neighbours; 0 where one is unknown or off the grid.
     """
     low = cells - step
     high = cells + step
-    np.copyto(low, cells, where=~has_low)
+    np.copyto(low, cells, where=~has_low)  # off the grid: the cell itself, then marked unusable below
     np.copyto(high, cells, where=~has_high)
-    k_low = known[low]
-    k_high = known[high]
-    m_mid = mean[cells]
-    m_low = np.where(k_low, mean[low], m_mid)
-    m_high = np.where(k_high, mean[high], m_mid)
-    sides = k_low.astype(np.float64) + k_high
-    return (m_high - m_low) / np.maximum(sides, 1.0)
+    both = known[low] & known[high] & has_low & has_high
+    return np.where(both, 0.5 * (mean[high] - mean[low]), 0.0)
 
 
 def cell_gradients(mean: FloatArray, info: FloatArray, cells: IndexArray, shape: tuple[int, int],

@@ -48,6 +48,8 @@ class QpAssembler:
         rows = lay.rows
         n = lay.steps
         h = problem.step_lengths[:, None]
+        c = problem.lead[:, None]
+        vmax = problem.velocity_max
         if problem.steps != n:
             raise ValueError(f"problem has {problem.steps} steps, the layout {n}")
         # ------------------------------------------------------------ cost
@@ -68,8 +70,10 @@ class QpAssembler:
         Ax[S["init"]] = 1.0
         Ax[S["dyn_next"]] = 1.0
         Ax[S["dyn_curr"]] = -1.0
-        Ax[S["dyn_up"]] = -h
-        Ax[S["dyn_um"]] = h
+        Ax[S["dyn_up"]] = -c
+        Ax[S["dyn_um"]] = c
+        Ax[S["dyn_prev_up"]] = -(h - c)[1:]
+        Ax[S["dyn_prev_um"]] = (h - c)[1:]
         Ax[S["flow_up"]] = problem.area_extend / problem.flow_limit
         Ax[S["flow_um"]] = problem.area_retract / problem.flow_limit
         Ax[S["power_up"]] = problem.power_plus / problem.power_limit
@@ -79,9 +83,23 @@ class QpAssembler:
         # which keeps the sign of the split tight enough for the flow and power rows
         Ax[S["bound_up"]] = 1.0 / problem.velocity_max
         Ax[S["bound_um"]] = 1.0 / problem.velocity_max
+        # ramp rows in units of the velocity limit like the input rows (in units of a step's ramp limit,
+        # the swing's 2 % of its velocity limit, they are kept tighter but took OSQP several times the
+        # iterations); OSQP keeps the swing's 30 deg/s^2 to about 2 %
+        gain = problem.ramp_gain / vmax
+        Ax[S["ramp_up"]] = 1.0 / vmax
+        Ax[S["ramp_um"]] = -1.0 / vmax
+        Ax[S["ramp_prev_up"]] = -gain[1:]
+        Ax[S["ramp_prev_um"]] = gain[1:]
         # ------------------------------------------------------------ bounds
         lo = np.zeros(lay.n_con)
         hi = np.zeros(lay.n_con)
+        first = (h - c)[0] * problem.v0  # the measured velocity's part of the first step
+        lo[rows.dyn[0]] = hi[rows.dyn[0]] = first
+        ramp = problem.ramp_max / vmax
+        lo[rows.ramp], hi[rows.ramp] = -ramp, ramp
+        lo[rows.ramp[0]] += gain[0] * problem.v0  # the measured velocity's part of the first change
+        hi[rows.ramp[0]] += gain[0] * problem.v0
         lo[rows.flow] = -np.inf
         lo[rows.power] = -np.inf
         if problem.constrained:

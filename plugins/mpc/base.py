@@ -1,6 +1,7 @@
 """The MPC family: a local planner that turns the planner's reference into limit-respecting motion.
 
-Each tick a behaviour calls :meth:`MpcPlugin.step` with the measured configuration
+Each tick a behaviour calls :meth:`MpcPlugin.step` with the measured (better:
+filtered, :mod:`earthcut.model.joint_filter`) configuration, actuator velocities
 and cylinder pressures and the time-allocated reference (paper section VI-B); it
 gets back an :class:`~earthcut.plugins.mpc.result.MpcResult` whose first part (the
 ``command``, valid for ``hold`` seconds) goes to the backend. :meth:`MpcPlugin.reset`
@@ -42,6 +43,9 @@ class MpcConfig(PluginConfig):
     input_weight: float = Field(1000.0, gt=0.0, description="weight on (u - u_ref)^2 with u in units of each "
                                                           "actuator's reference velocity")
     terminal_weight: float = Field(10.0, ge=0.0, description="factor on the last state's tracking weight")
+    actuator_dynamics: bool = Field(
+        True, description="predict with the valves' first-order lag and the swing's acceleration limit "
+                          "(false: the pure integrator q' = u)")
     limit_margin: float = Field(1.0, gt=0.0, le=1.0, description="fraction of the flow and power limits "
                                                                  "the plan may use")
     recovery_speed: float = Field(0.5, gt=0.0, le=1.0, description="fraction of the velocity limit at "
@@ -68,17 +72,19 @@ class MpcPlugin(Plugin, abc.ABC):
 
     @abc.abstractmethod
     def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
-             t_ref: float) -> MpcResult:
+             t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
         """Plan from the measured state at machine ``time``.
 
         ``pressures`` are the measured (4, 2) extend/retract pressures [Pa], held over
         the horizon; ``t_ref`` is the time along ``reference`` that corresponds to
-        ``time`` (the reference is sampled at ``t_ref + k dt``).
+        ``time`` (the reference is sampled at ``t_ref + k dt``). ``q_rate`` are the
+        actuators' current velocities, where the prediction starts from; without them
+        the previous plan's velocity at ``time`` (standing still after a reset).
         """
 
     def track(self, state: MachineState, reference: Trajectory, t_ref: float) -> MpcResult:
-        """:meth:`step` from a backend's :class:`MachineState`."""
-        return self.step(state.time, state.q, state.pressures, reference, t_ref)
+        """:meth:`step` from a backend's (preferably filtered) :class:`MachineState`, rates included."""
+        return self.step(state.time, state.q, state.pressures, reference, t_ref, q_rate=state.q_rate)
 
     @abc.abstractmethod
     def reset(self) -> None:

@@ -3,7 +3,8 @@
 The QP (see :mod:`.problem` for the model, cost and constraints and :mod:`.qp_layout`
 for its layout) is set up once; each tick only its values change: the cost is
 re-linearised along the predicted trajectory, the power rows take the measured
-pressures and the bounds the measured state, all written in place into the fixed
+pressures and the bounds the measured state and actuator velocities (where the
+valve-lag prediction starts), all written in place into the fixed
 CSC patterns and passed to ``OSQP.update``, followed by a warm start from the
 shifted previous solution. OSQP then refactorises numerically (no symbolic work)
 and iterates from the warm start.
@@ -65,8 +66,10 @@ class OsqpMpc(MpcPlugin):
         self.layout = QpLayout(cfg.steps)
         self.builder = ProblemBuilder(machine, cfg, constrained=self.physical_constraints)
         self.assembler = QpAssembler(self.layout)
-        self.warm = WarmStarter(self.layout)
+        self.warm = WarmStarter(self.layout, self.builder.time_constant)
         self._previous: Solution | None = None
+        #: the last plan: its velocities stand in for a tick's actuator velocities when none are given
+        self._plan: LocalTrajectory | None = None
         #: the problem of the last tick (for inspection and the reference formulation in tests)
         self.last_problem: TrackingProblem | None = None
         self._solver = osqp.OSQP()
@@ -89,9 +92,23 @@ class OsqpMpc(MpcPlugin):
 
     def reset(self) -> None:
         self._previous = None
+        self._plan = None
+
+    def _start_velocity(self, time: float, q_rate: ArrayLike | None) -> np.ndarray | None:
+        """The actuators' velocities at ``time``: as given, else the last plan's (zeros without one).
+
+        None when given but unusable (wrong shape, not finite).
+        """
+        if q_rate is not None:
+            v0 = np.asarray(q_rate, dtype=float)
+            return v0 if v0.shape == (4,) and np.all(np.isfinite(v0)) else None
+        plan = self._plan
+        if plan is not None and plan.times[0] <= time <= plan.times[-1]:
+            return plan.velocity_at(time)
+        return np.zeros(4)
 
     def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
-             t_ref: float) -> MpcResult:
+             t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
         start = _time.perf_counter()
         cfg = self.config
         q0 = np.asarray(q_measured, dtype=float)
@@ -104,13 +121,18 @@ class OsqpMpc(MpcPlugin):
                 return self._fail(stop_args, start, MpcError.INVALID_STATE,
                                   f"measured state unusable: q {np.shape(q0)}, pressures {np.shape(p)}, "
                                   f"time {time} (need (4,) and (4, 2), all finite)")
+            v0 = self._start_velocity(float(time), q_rate)
+            if v0 is None:
+                return self._fail(stop_args, start, MpcError.INVALID_STATE,
+                                  f"measured actuator velocities unusable: {np.shape(q_rate)} (need (4,), finite)")
             if not (np.isfinite(t_ref) and np.all(np.isfinite(reference.q)) and np.all(np.isfinite(reference.t))):
                 return self._fail(stop_args, start, MpcError.INVALID_REFERENCE,
                                   "reference trajectory or its time is not finite")
             times = self.builder.time_grid(float(time))
-            prediction = self.warm.predict(self._previous, times, q0)
+            v0 = np.clip(v0, -self.builder.velocity_max, self.builder.velocity_max)
+            prediction = self.warm.predict(self._previous, times, q0, v0)
             problem = self.builder.build(times, q0, p, reference, float(t_ref),
-                                         prediction.q_lin if prediction is not None else None)
+                                         prediction.q_lin if prediction is not None else None, v0)
             return self._solve(problem, prediction, stop_args, start)
         except Exception as exc:  # a tick must never take the executive down
             return self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
@@ -130,7 +152,7 @@ class OsqpMpc(MpcPlugin):
                start: float) -> MpcResult:
         self.last_problem = problem
         if prediction is None:
-            prediction = self.warm.cold(problem.times, problem.q0, problem.u_ref)
+            prediction = self.warm.cold(problem.times, problem.q0, problem.u_ref, problem.v0)
         values = self.assembler.values(problem)
         # OSQP's update only prints on invalid data and keeps the old data: check here
         if not all(np.all(np.isfinite(v)) for v in (values.Px, values.Ax, values.q)):
@@ -159,6 +181,7 @@ class OsqpMpc(MpcPlugin):
               **info) -> MpcResult:
         """A safe stop; ``keep`` is an unfinished iterate to warm-start the next tick from (else none)."""
         self._previous = keep
+        self._plan = None
         return safe_stop(**stop_args, code=code, reason=reason,
                          step_ms=(_time.perf_counter() - start) * 1e3, **info)
 
@@ -181,13 +204,16 @@ class OsqpMpc(MpcPlugin):
         u = up - um
         # states from the inputs, not OSQP's state iterates: those satisfy the dynamics only to
         # eps per step, and the command must be exactly what the plan integrates to
-        q = rollout(problem.q0, u, problem.step_lengths)
+        q = rollout(problem.q0, u, problem.step_lengths, problem.v0, problem.time_constant)
         flow_use = (up @ problem.area_extend + um @ problem.area_retract) / problem.flow_limit
         power_use = (up @ problem.power_plus + um @ problem.power_minus) / problem.power_limit
         notes = list(problem.notes)
         solution = Solution(problem.times, z.copy(), np.asarray(solved.y, dtype=float).copy())
-        trajectory = LocalTrajectory(problem.times, q, u)
+        trajectory = LocalTrajectory(problem.times, q, u, np.vstack([problem.v0[None, :], u]),
+                                     problem.time_constant)
         command = trajectory.mean_input(self.config.tick)
+        if problem.constrained:  # the ramp rows keep it within the velocity limits, to eps and the grid
+            command = np.clip(command, -problem.velocity_max, problem.velocity_max)
         if problem.constrained:
             command = self._guard_strokes(problem, command)
         if status != Status.OSQP_SOLVED:
@@ -202,36 +228,48 @@ class OsqpMpc(MpcPlugin):
         if problem.constrained and max(flow_use.max(), power_use.max()) >= self.config.limit_margin - 1e-3:
             notes.append(MpcNote.LIMITS_ACTIVE)
         self._previous = solution
+        self._plan = trajectory
         return MpcResult(ok=True, code=MpcError.NONE, reason="", trajectory=trajectory, command=command,
                          hold=self.config.tick, flow_use=flow_use, power_use=power_use, notes=tuple(notes),
                          step_ms=(_time.perf_counter() - start) * 1e3, **details)
 
     def _guard_strokes(self, problem: TrackingProblem, command):
-        """Slow a cylinder whose held command would cross a stroke end within the hold.
+        """Slow a cylinder whose held command would take it across a stroke end.
 
-        The stroke rows hold only to OSQP's tolerance (a few tenths of a millimetre);
-        this makes the executed motion keep them exactly. A cylinder outside its stroke
-        may still move back in. Slowing one actuator only lowers flow and power.
+        Through the valve lag tau a cylinder at velocity ``v`` held at ``u`` for ``T``
+        and then stopped comes to rest at ``q + tau v + T u`` (``q + tau v``
+        integrates the input), and never goes beyond that point on the way. The
+        stroke rows hold only to OSQP's tolerance (a few tenths of a millimetre), and
+        the held mean is not the plan's per-step inputs: this keeps that rest point,
+        hence the executed motion, inside. A cylinder that would already coast
+        outside is not sped farther out. Slowing one actuator only lowers flow and power.
         """
         hold = self.config.tick
-        lengths = problem.q0[1:]
-        lo = np.minimum(self.machine.length_min, lengths)
-        hi = np.maximum(self.machine.length_max, lengths)
-        end = np.clip(lengths + hold * command[1:], lo, hi)
+        coast = problem.q0[1:] + problem.time_constant * problem.v0[1:]
+        lo = np.minimum(self.machine.length_min, coast)
+        hi = np.maximum(self.machine.length_max, coast)
+        end = np.clip(coast + hold * command[1:], lo, hi)
         guarded = command.copy()
-        guarded[1:] = (end - lengths) / hold
+        guarded[1:] = (end - coast) / hold
         return guarded
 
     def _command_excess(self, problem: TrackingProblem, command) -> float:
         """How far the command of an early-stopped plan breaks a limit beyond what is tolerated (0: it does not).
 
         Only the command is judged — it is all that is executed before the next tick
-        re-plans: flow and power at the measured pressures, and velocity (the strokes
-        are kept by :meth:`_guard_strokes` whatever the solver's state).
+        re-plans: its velocity, and the flow and power at the measured pressures of
+        what the valves open to while it is held (through the lag tau: a straight path
+        from the measured velocity to ``(1 - e) command + e v0`` at the tick's end,
+        ``e = exp(-tick / tau)``; the measured start is what it is, so the end is
+        judged). The strokes are kept by :meth:`_guard_strokes` whatever the solver's state.
         """
         if not problem.constrained:
             return 0.0
-        plus, minus = split_velocity(command)
+        opening = command
+        if problem.time_constant > 0.0:
+            e = float(np.exp(-self.config.tick / problem.time_constant))
+            opening = (1.0 - e) * command + e * problem.v0
+        plus, minus = split_velocity(opening)
         flow = float(problem.area_extend @ plus + problem.area_retract @ minus)
         power = float(problem.power_plus @ plus + problem.power_minus @ minus)
         excess = max(flow / problem.flow_max, power / problem.power_max,

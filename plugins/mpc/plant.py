@@ -1,16 +1,22 @@
 """Test support: the machine model as a closed-loop plant for the MPC's tests, bench and plots.
 
-Not a simulator (that is the ``sim`` backend's job). The plant is the MPC's own
-kinematic model with the hydraulic system's saturation: each tick it holds the
-controller's command for the tick (as a backend holds an ``ActuatorCommand``),
-``q += dt * saturate(u, p)``, with cylinder pressures ``p`` from a :class:`LoadProfile`
+Not a simulator (that is the ``sim`` backend's job). The plant is the kinematic model
+with the actuator chain of the simulator's low-level controller
+(``backends/sim/hydraulics_sim.py``), every 10 ms sub-step: the valve follows the
+command with its first-order lag (``machine.hydraulics.time_constant``), the pump
+saturates what the valves ask (``saturate(spool, p)``), the swing's rate changes by at
+most the machine file's ``swing.max_acceleration``, and ``q`` integrates the result.
+Each tick it holds the controller's command for the tick (as a backend holds an
+``ActuatorCommand``), with cylinder pressures ``p`` from a :class:`LoadProfile`
 (a prescribed function of time, e.g. high pressures while digging). No end stops:
 states may leave the strokes, so that a test can see whether the controller lets them.
 
-It records, every sub-step, what the *command* asks of the pumps at the plant's
-pressures — flow and power before saturation, as fractions of their limits. That is
-the quantity of the paper's Fig. 10c: the MPC should keep it at or below 1, an
-unconstrained tracker goes over (and the pump then slows every function).
+It records, every sub-step, what the controller's commands ask of the pumps at the
+plant's pressures — flow and power of the opened valves (the lagged commands: the
+pump sees the spools, not the command, which may lead them) before saturation, as
+fractions of their limits. That is the quantity of the paper's Fig. 10c: the MPC
+should keep it at or below 1, an unconstrained tracker goes over (and the pump then
+slows every function).
 """
 
 from __future__ import annotations
@@ -61,11 +67,11 @@ class RunLog:
     ok: NDArray[np.bool_]  # (T,)
     codes: NDArray[np.int64]  # (T,)
     sub_times: FloatArray  # (S,)
-    command: FloatArray  # (S, 4) commanded velocities
+    command: FloatArray  # (S, 4) commanded velocities (valve references)
     applied: FloatArray  # (S, 4) after the pump's saturation
     pressures: FloatArray  # (S, 4, 2)
-    flow: FloatArray  # (S,) flow the command demands [m^3/s]
-    power: FloatArray  # (S,) power the command demands [W]
+    flow: FloatArray  # (S,) flow the opened valves demand [m^3/s]
+    power: FloatArray  # (S,) power they demand [W]
     sub_q: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))  # (S, 4) state at each sub-step's end
 
     @property
@@ -100,7 +106,7 @@ class RunLog:
 
 
 class KinematicPlant:
-    """The machine model as plant: ``q' = saturate(u)`` with pressures from a load profile."""
+    """The machine model as plant: valve lag, pump saturation, swing acceleration, ``q' = v``."""
 
     def __init__(self, machine: Machine, q0: ArrayLike, load: LoadProfile, substep: float = 0.01):
         self.machine = machine
@@ -108,6 +114,9 @@ class KinematicPlant:
         self.load = load
         self.substep = substep
         self.time = 0.0
+        self.spool = np.zeros(4)  # lagged valve openings, as velocities
+        self.rate = np.zeros(4)  # what the actuators move at
+        self.swing_accel = np.radians(machine.spec.swing.max_acceleration)  # the file gives deg/s^2
 
     def hold(self, command: FloatArray, duration: float) -> dict[str, FloatArray]:
         """Hold a velocity command for ``duration`` seconds; returns the sub-step records."""
@@ -117,12 +126,23 @@ class KinematicPlant:
         times = self.time + h * np.arange(count)
         p = self.load(times)  # (count, 4, 2)
         cmd = np.broadcast_to(command, (count, 4))
-        applied, _ = hyd.saturate(cmd, p)
+        # the spool's lag is linear: its openings at the sub-step ends in one go
+        decay = np.exp(-h / hyd.time_constant) ** np.arange(1, count + 1)[:, None]
+        spool = command + (self.spool - command) * decay
+        saturated, _ = hyd.saturate(spool, p)
+        applied = saturated.copy()
+        limit = self.swing_accel * h
+        swing = self.rate[0]
+        for k in range(count):  # the swing's rate limit depends on the rate before: sub-step by sub-step
+            swing += min(max(float(saturated[k, 0]) - swing, -limit), limit)
+            applied[k, 0] = swing
         q = self.q + h * np.cumsum(applied, axis=0)
         self.q = q[-1].copy()
+        self.spool = spool[-1].copy()
+        self.rate = applied[-1].copy()
         self.time += duration
-        return dict(times=times, command=cmd.copy(), applied=applied, pressures=p, flow=hyd.pump_flow(cmd),
-                    power=hyd.power(cmd, p), q=q)
+        return dict(times=times, command=cmd.copy(), applied=applied, pressures=p, flow=hyd.pump_flow(spool),
+                    power=hyd.power(spool, p), q=q)
 
 
 def closed_loop(controller: MpcPlugin, reference: Trajectory, load: LoadProfile, steps: int,
@@ -137,7 +157,7 @@ def closed_loop(controller: MpcPlugin, reference: Trajectory, load: LoadProfile,
     times = tick * np.arange(steps)
     for t in times:
         start = _time.perf_counter()
-        result = controller.step(float(t), plant.q, load(t), reference, float(t))
+        result = controller.step(float(t), plant.q, load(t), reference, float(t), q_rate=plant.rate)
         step_ms.append((_time.perf_counter() - start) * 1e3)
         iterations.append(result.iterations)
         ok.append(result.ok)

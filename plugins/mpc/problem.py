@@ -1,13 +1,31 @@
 """One tick's tracking problem in physical terms, independent of any solver.
 
-The prediction model is the paper's first-order kinematics (eq. (3)) written in
-cylinder space: the state is ``q = (swing, l_boom, l_stick, l_bucket)`` and the input
-``u`` their rates, so ``q_{k+1} = q_k + h_k u_k`` exactly (``h_k = dt`` but for a
-shortened first step, see :func:`time_grid`). The nonlinearity
-``q' = J(q) u`` of the paper enters through the tracking cost, which (by default)
-measures the error of the bucket tip position and bucket angle: that output
-``h(q)`` is linearised along the *predicted* trajectory ``q_lin`` (the previous
-plan's inputs rolled out from the measured state), so each step's cost is
+The prediction model is the paper's kinematics (eq. (3)) in cylinder space with the
+actuators' own dynamics. The state is ``q = (swing, l_boom, l_stick, l_bucket)``,
+the decision variables ``u_k`` the actuators' velocities at the end of each step
+(``h_k = dt`` but for a shortened first step, see :func:`time_grid`), from the
+measured velocity ``u_{-1} = v0``. Each valve follows its reference ``r`` with a
+first-order lag (``machine.hydraulics.time_constant`` = tau): over a step with
+``r_k`` held the velocity goes ``u_k = u_{k-1} + a_k (r_k - u_{k-1})``,
+``a_k = 1 - exp(-h_k / tau)``, and the actuator moves, exactly,
+
+    q_{k+1} = q_k + c_k u_k + (h_k - c_k) u_{k-1},    c_k = h_k / a_k - tau.
+
+The references stay within the velocity limits, so a velocity can change only so
+fast: ``|u_k - (1 - a_k) u_{k-1}| <= a_k v_max`` (the *ramp* rows); the swing's
+change is limited by the machine file's ``swing.max_acceleration`` instead,
+``|u_k - u_{k-1}| <= a_max h_k`` (the cabin's inertia; far below what its valve
+allows). The command sent is the valve reference that, held over the tick, lands on
+the planned velocity at its end (:meth:`~.result.LocalTrajectory.mean_input`).
+Config ``actuator_dynamics: false`` gives back the pure integrator ``q_{k+1} = q_k
++ h_k u_k`` (``a = 1, c = h``, no ramp limits), as does the ablation baseline for the
+limits (it keeps the lag model, but no ramp limit).
+
+The nonlinearity ``q' = J(q) u`` of the paper enters through the tracking cost,
+which (by default) measures the error of the bucket tip position and bucket
+angle: that output ``h(q)`` is linearised along the *predicted* trajectory
+``q_lin`` (the previous plan's inputs rolled out from the measured state), so
+each step's cost is
 
     w_k |W^(1/2) (h(q_lin_k) + J_k (q_k - q_lin_k) - h(q_ref_k))|^2 + |R^(1/2) (q_k - q_ref_k)|^2
 
@@ -16,12 +34,13 @@ as ``r_i (u+^2 + u-^2 - 2 u_ref (u+ - u-))``, which equals it whenever the split
 complementary and makes the split complementary at the optimum.
 
 Constraints (eq. (4)) at every step: pump flow ``a_ext . u+ + a_ret . u- <= Q_max``,
-power ``c+ . u+ + c- . u- <= P_max`` with the measured pressures held constant,
-stroke bounds on the cylinder states (relaxed to a guaranteed recovery path when the
-start is outside a stroke, so the problem stays feasible) and velocity bounds.
-The reference is clipped to the strokes before it is tracked (a reference beyond a
-stroke is followed up to the stroke end). Both the OSQP build and the cvxpy
-reference in the tests consume a :class:`TrackingProblem`.
+power ``c+ . u+ + c- . u- <= P_max`` with the measured pressures held constant (on
+the velocities: the pump saturates what the opened valves demand, and that is the
+lagged reference), stroke bounds on the cylinder states (relaxed to a guaranteed
+recovery path when the start is outside a stroke or too fast to stop inside it,
+so the problem stays feasible), velocity bounds and the ramp rows. The reference is clipped to the strokes before it is
+tracked (a reference beyond a stroke is followed up to the stroke end). Both the
+OSQP build and the cvxpy reference in the tests consume a :class:`TrackingProblem`.
 """
 
 from __future__ import annotations
@@ -49,6 +68,7 @@ class TrackingProblem:
 
     times: FloatArray  # (N+1,) machine time of each step [s] (see :func:`time_grid`)
     q0: FloatArray  # (4,) measured configuration
+    v0: FloatArray  # (4,) actuator velocities at the start (within the velocity limits)
     q_ref: FloatArray  # (N+1, 4) reference, clipped to the strokes
     u_ref: FloatArray  # (N, 4) reference rates (q_ref differences / dt)
     q_lin: FloatArray  # (N+1, 4) linearisation states
@@ -59,6 +79,11 @@ class TrackingProblem:
     step_weight: FloatArray  # (N+1,) w_k: step length / dt, times terminal_weight at the end
     config_weight: FloatArray  # (4,) R
     input_weight: FloatArray  # (N, 4) r_k,i per step and actuator [1/(m/s)^2], scaled by step length / dt
+    lag: FloatArray  # (N,) a_k: share of the way the velocity goes to the valve reference over step k
+    lead: FloatArray  # (N,) c_k: the end velocity's share of the step's displacement (times h_k)
+    time_constant: float  # s, the valves' lag tau (0: the integrator model)
+    ramp_gain: FloatArray  # (N, 4) g_k,i in the ramp rows u_k - g u_{k-1}
+    ramp_max: FloatArray  # (N, 4) |u_k - g u_{k-1}| <= ramp_max (inf: no limit)
     constrained: bool  # False: no physical limits (the ablation baseline)
     velocity_max: FloatArray  # (4,)
     area_extend: FloatArray  # (4,) m^3 per m (swing: per rad)
@@ -98,6 +123,15 @@ class TrackingProblem:
         return hess, grad
 
 
+def lag_coefficients(step_lengths: FloatArray, time_constant: float) -> tuple[FloatArray, FloatArray]:
+    """``(a_k, c_k)`` of the first-order lag over each step (``tau = 0``: ``a = 1, c = h``, no lag)."""
+    h = np.asarray(step_lengths, dtype=float)
+    if time_constant <= 0.0:
+        return np.ones_like(h), h.copy()
+    a = -np.expm1(-h / time_constant)
+    return a, h / a - time_constant
+
+
 def time_grid(time: float, dt: float, steps: int) -> FloatArray:
     """Step times ``(steps + 1,)``: ``time``, then whole multiples of ``dt`` of machine time.
 
@@ -122,6 +156,10 @@ class ProblemBuilder:
         self.dt = config.dt
         hyd = machine.hydraulics
         self.velocity_max = hyd.velocity_max.astype(float)
+        self.time_constant = hyd.time_constant if config.actuator_dynamics else 0.0
+        #: swing acceleration limit [rad/s^2] (the file gives deg/s^2)
+        self.swing_accel = float(np.radians(machine.spec.swing.max_acceleration))
+        self.ramps = config.actuator_dynamics and constrained
         # inputs measured in units of each actuator's reference velocity
         self.input_weight = config.input_weight / hyd.reference_velocity**2
         if config.cost_space == "tip":
@@ -158,19 +196,30 @@ class ProblemBuilder:
 
     # ------------------------------------------------------------------ limits
 
-    def stroke_bounds(self, times: FloatArray, q0: FloatArray, pressures: FloatArray
+    def stroke_bounds(self, times: FloatArray, q0: FloatArray, v0: FloatArray, pressures: FloatArray
                       ) -> tuple[FloatArray, FloatArray, bool]:
-        """Cylinder bounds at steps 1..N; outside the stroke, a recovery ramp at a feasible speed."""
+        """Cylinder bounds at steps 1..N; a recovery ramp for a cylinder that cannot keep its stroke.
+
+        That is one outside its stroke, or moving so fast towards an end that even
+        full reverse stops it beyond (the valve lag: it coasts on ``tau v`` when the
+        reference drops to zero, less when reversed). Its bound becomes the path that
+        reversing at the recovery speed ``s`` keeps: ``q0 + (v_out + s) tau - s t``.
+        """
         lo_fix, hi_fix = self.machine.length_min, self.machine.length_max
+        tau = self.time_constant
         lengths = q0[1:]
-        below = lengths < lo_fix - STROKE_TOLERANCE
-        above = lengths > hi_fix + STROKE_TOLERANCE
+        vmax = self.velocity_max[1:]
+        out_hi, out_lo = np.maximum(v0[1:], 0.0), np.maximum(-v0[1:], 0.0)  # speed towards each end
+        reach_hi = lengths + tau * (out_hi - vmax * np.log1p(out_hi / vmax))  # farthest point, full reverse
+        reach_lo = lengths - tau * (out_lo - vmax * np.log1p(out_lo / vmax))
+        below = reach_lo < lo_fix - STROKE_TOLERANCE
+        above = reach_hi > hi_fix + STROKE_TOLERANCE
         if not (below.any() or above.any()):
             return np.tile(lo_fix, (self.steps, 1)), np.tile(hi_fix, (self.steps, 1)), False
         t = (times[1:] - times[0])[:, None]
         speed = self.recovery_speeds(below, above, pressures)
-        lo = np.where(below, np.minimum(lo_fix, lengths + speed * t), lo_fix)
-        hi = np.where(above, np.maximum(hi_fix, lengths - speed * t), hi_fix)
+        lo = np.where(below, np.minimum(lo_fix, lengths - (out_lo + speed) * tau + speed * t), lo_fix)
+        hi = np.where(above, np.maximum(hi_fix, lengths + (out_hi + speed) * tau - speed * t), hi_fix)
         return lo, hi, True
 
     def recovery_speeds(self, below: NDArray[np.bool_], above: NDArray[np.bool_], pressures: FloatArray) -> FloatArray:
@@ -195,11 +244,12 @@ class ProblemBuilder:
         return time_grid(time, self.dt, self.steps)
 
     def build(self, times: FloatArray, q0: FloatArray, pressures: FloatArray, reference: Trajectory, t_ref: float,
-              q_lin: FloatArray | None = None) -> TrackingProblem:
+              q_lin: FloatArray | None = None, v0: FloatArray | None = None) -> TrackingProblem:
         """The QP data for one tick on the step ``times`` (from :meth:`time_grid`).
 
         ``t_ref`` is the reference time at ``times[0]``; ``q_lin`` defaults to the
-        (clipped) reference.
+        (clipped) reference; ``v0`` (default: standing still) is clipped to the
+        velocity limits.
         """
         n = self.steps
         machine, cfg = self.machine, self.config
@@ -215,7 +265,15 @@ class ProblemBuilder:
         h_lin, h_ref, jac = h[:n + 1], h[n + 1:], jacs[:n + 1]
         hyd = machine.hydraulics
         plus, minus = hyd.power_coefficients(pressures)
-        lo, hi, outside = self.stroke_bounds(times, q0, pressures)
+        v0 = np.zeros(4) if v0 is None else np.clip(v0, -self.velocity_max, self.velocity_max)
+        lo, hi, outside = self.stroke_bounds(times, q0, v0, pressures)
+        h = np.diff(times)
+        lag, lead = lag_coefficients(h, self.time_constant)
+        gain = np.repeat((1.0 - lag)[:, None], 4, axis=1)
+        gain[:, 0] = 1.0  # the swing: its acceleration limit
+        ramp = np.column_stack([self.swing_accel * h, lag[:, None] * self.velocity_max[1:]])
+        if not self.ramps:
+            ramp[:] = np.inf
         # weights per unit time, so that the shortened first step counts for what it lasts and
         # successive ticks solve nearly the same problem (what the warm start relies on)
         fraction = np.diff(times) / self.dt
@@ -224,9 +282,10 @@ class ProblemBuilder:
         if outside:
             notes.append(MpcNote.START_OUTSIDE_STROKE)
         return TrackingProblem(
-            times=times, q0=q0.copy(), q_ref=q_ref, u_ref=u_ref, q_lin=q_lin, h_lin=h_lin, h_ref=h_ref,
+            times=times, q0=q0.copy(), v0=v0, q_ref=q_ref, u_ref=u_ref, q_lin=q_lin, h_lin=h_lin, h_ref=h_ref,
             jac=jac, output_weight=self.output_weight, step_weight=step_weight, config_weight=self.config_weight,
-            input_weight=fraction[:, None] * self.input_weight, constrained=self.constrained,
+            input_weight=fraction[:, None] * self.input_weight, lag=lag, lead=lead,
+            time_constant=self.time_constant, ramp_gain=gain, ramp_max=ramp, constrained=self.constrained,
             velocity_max=self.velocity_max, area_extend=hyd.extend_area, area_retract=hyd.retract_area,
             flow_limit=hyd.pump_flow_max, flow_max=cfg.limit_margin * hyd.pump_flow_max, power_plus=plus,
             power_minus=minus, power_limit=hyd.power_max, power_max=cfg.limit_margin * hyd.power_max,

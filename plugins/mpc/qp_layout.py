@@ -7,21 +7,28 @@ the CSC slots its values go to, so that filling the matrices each tick is a hand
 of vectorised assignments ``data[slots] = values``.
 
 Variables, for horizon ``N`` (states at steps 0..N, inputs at steps 0..N-1, step
-lengths ``h_k``)::
+lengths ``h_k``; ``u = up - um``, ``u[-1]`` is the measured velocity ``v0``)::
 
     dx[k, i]   state minus the measured configuration q0      (N+1, 4)
-    up[k, i]   extending part of the input  (>= 0)            (N, 4)
-    um[k, i]   retracting part of the input (>= 0)            (N, 4)
+    up[k, i]   extending part of the velocity  (>= 0)         (N, 4)
+    um[k, i]   retracting part of the velocity (>= 0)         (N, 4)
 
-Rows, in this order::
+Rows, in this order (``c_k``, ``g_k``: see :mod:`.problem`)::
 
     init[i]       dx[0] = 0                                    4
-    dyn[k, i]     dx[k+1] - dx[k] - h_k (up[k] - um[k]) = 0    (N, 4)
+    dyn[k, i]     dx[k+1] - dx[k] - c_k u[k]
+                    - (h_k - c_k) u[k-1] = 0                   (N, 4)
     flow[k]       pump flow at step k  [L/s]                   (N,)
     power[k]      hydraulic power at step k  [kW]              (N,)
     stroke[k, j]  cylinder j's state at step k+1               (N, 3)
     bound_up[k,i] up[k, i] (velocity limit and sign)           (N, 4)
     bound_um[k,i] um[k, i]                                     (N, 4)
+    ramp[k, i]    u[k] - g_k,i u[k-1]: how fast a velocity
+                    can change (valve lag, swing inertia)      (N, 4)
+
+(Written with velocity-change variables of their own, box-bounded and tied to the
+velocities by equality rows, the ramp limits took OSQP about twice the iterations
+in closed loop; in units of a step's limit rather than the velocity limit, too.)
 """
 
 from __future__ import annotations
@@ -83,6 +90,7 @@ class RowBlocks:
     stroke: IntArray  # (N, 3)
     bound_up: IntArray  # (N, 4)
     bound_um: IntArray  # (N, 4)
+    ramp: IntArray  # (N, 4)
 
 
 class QpLayout:
@@ -108,7 +116,7 @@ class QpLayout:
             return block
 
         self.rows = RowBlocks(init=take(4), dyn=take(n, 4), flow=take(n), power=take(n), stroke=take(n, 3),
-                              bound_up=take(n, 4), bound_um=take(n, 4))
+                              bound_up=take(n, 4), bound_um=take(n, 4), ramp=take(n, 4))
         self.n_con = offset
         # ------------------------------------------------------------ P (upper triangle)
         state_rows = self.dx[:, TRIU_I]  # (N+1, 10)
@@ -128,6 +136,8 @@ class QpLayout:
             "dyn_curr": (r.dyn, self.dx[:-1]),
             "dyn_up": (r.dyn, self.up),
             "dyn_um": (r.dyn, self.um),
+            "dyn_prev_up": (r.dyn[1:], self.up[:-1]),
+            "dyn_prev_um": (r.dyn[1:], self.um[:-1]),
             "flow_up": (flow_rows, self.up),
             "flow_um": (flow_rows, self.um),
             "power_up": (power_rows, self.up),
@@ -135,10 +145,14 @@ class QpLayout:
             "stroke": (r.stroke, self.dx[1:, 1:]),
             "bound_up": (r.bound_up, self.up),
             "bound_um": (r.bound_um, self.um),
+            "ramp_up": (r.ramp, self.up),
+            "ramp_um": (r.ramp, self.um),
+            "ramp_prev_up": (r.ramp[1:], self.up[:-1]),
+            "ramp_prev_um": (r.ramp[1:], self.um[:-1]),
         })
 
     def split(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Primal vector -> ``(dx (N+1, 4), up (N, 4), um (N, 4))`` (views)."""
+        """Primal vector -> ``(dx (N+1, 4), up (N, 4), um (N, 4))`` (copies)."""
         return z[self.dx], z[self.up], z[self.um]
 
     def join(self, dx: NDArray[np.float64], up: NDArray[np.float64], um: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -43,33 +43,53 @@ class MpcNote(enum.IntEnum):
 
 @dataclass(frozen=True)
 class LocalTrajectory:
-    """The planned motion: states at ``times`` and inputs held over ``[times[k], times[k+1])``."""
+    """The planned motion: states at ``times``, velocities over ``[times[k], times[k+1])``.
+
+    With the valve-lag model (:mod:`.problem`, ``time_constant`` tau > 0) ``u[k]`` is
+    the velocity the actuator reaches at the end of step ``k`` (``rate``: the same at
+    the step times, the measured one first); with the integrator model (tau = 0) the
+    velocity held over the step.
+    """
 
     times: FloatArray  # (N+1,) machine time [s]
     q: FloatArray  # (N+1, 4) swing and cylinder lengths
     u: FloatArray  # (N, 4) swing rate and cylinder velocities
+    rate: FloatArray | None = None  # (N+1, 4) velocities at the step times (the start's, then u)
+    time_constant: float = 0.0  # s, the valve lag the plan was made with
 
     def sample(self, time: ArrayLike) -> FloatArray:
         """Planned configurations at machine times (held at the ends)."""
         return interpolate(self.times, self.q, time)
 
-    def mean_input(self, duration: float) -> FloatArray:
-        """Average velocity over the first ``duration`` seconds: the command to hold for that long.
+    def velocity_at(self, time: float) -> FloatArray:
+        """Planned actuator velocities at machine ``time`` (held at the ends)."""
+        rate = self.rate if self.rate is not None else np.vstack([self.u[:1], self.u])
+        return interpolate(self.times, rate, time)
 
-        Holding it lands on the planned state at ``times[0] + duration`` and, the limits
-        being convex and the pressures constant over the horizon, keeps every limit the
-        plan keeps (a stroke bound included: the straight line between two states
-        inside the stroke stays inside).
+    def mean_input(self, duration: float) -> FloatArray:
+        """The velocity reference to hold for the first ``duration`` seconds.
+
+        Integrator model: the mean planned velocity, which lands on the planned state
+        and keeps every limit the plan keeps (flow, power and velocity are convex, the
+        pressures constant over the horizon). Valve lag tau: the reference whose lag
+        lands on the planned velocity at the end, ``(v(T) - e v(0)) / (1 - e)``, ``e =
+        exp(-T / tau)``; on the way the valve opening moves straight from ``v(0)`` to
+        ``v(T)``, so the flow and power the opened valves demand stay within the
+        plan's limits (the plan's per-step references, held one tick, would not).
         """
-        duration = min(float(duration), float(self.times[-1] - self.times[0]))
         start = self.times[0]
-        return (self.sample(start + duration) - self.q[0]) / duration
+        duration = min(float(duration), float(self.times[-1] - start))
+        if self.time_constant <= 0.0 or self.rate is None:
+            overlap = np.clip(np.minimum(self.times[1:], start + duration) - self.times[:-1], 0.0, None)
+            return overlap @ self.u / duration
+        e = np.exp(-duration / self.time_constant)
+        return (self.velocity_at(start + duration) - e * self.rate[0]) / (1.0 - e)
 
     @staticmethod
     def hold(time: float, q: FloatArray, dt: float, steps: int) -> "LocalTrajectory":
         """Standing still at ``q`` (what a safe stop plans)."""
         times = time + dt * np.arange(steps + 1)
-        return LocalTrajectory(times, np.tile(q, (steps + 1, 1)), np.zeros((steps, 4)))
+        return LocalTrajectory(times, np.tile(q, (steps + 1, 1)), np.zeros((steps, 4)), np.zeros((steps + 1, 4)))
 
 
 @dataclass(frozen=True)

@@ -5,9 +5,10 @@ step of a new tick but the first (shortened) one coincides with a step of the
 previous plan: the previous inputs and per-step duals carry over by index, the
 first step taking those of the old step it falls in and steps beyond the old
 horizon the old last one. The carried-over inputs rolled out from the *measured*
-state give the predicted trajectory along which the cost is linearised; the same
-states and inputs, and the duals, warm-start OSQP (this cuts the iterations
-several-fold, see shared/reference/numerics-notes.md).
+state (configuration and actuator velocities) give the
+predicted trajectory along which the cost is linearised; the same states and
+inputs, and the duals, warm-start OSQP (this cuts the iterations several-fold, see
+shared/reference/numerics-notes.md).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from numpy.typing import NDArray
 
 from earthcut.model.hydraulics import split_velocity
 
+from .problem import lag_coefficients
 from .qp_layout import QpLayout
 
 FloatArray = NDArray[np.float64]
@@ -42,11 +44,18 @@ class Prediction:
     y: FloatArray
 
 
-def rollout(q0: FloatArray, u: FloatArray, step_lengths: FloatArray) -> FloatArray:
-    """States ``(N+1, 4)`` of ``q_{k+1} = q_k + h_k u_k`` from ``q0``."""
+def rollout(q0: FloatArray, u: FloatArray, step_lengths: FloatArray, v0: FloatArray | None = None,
+            time_constant: float = 0.0) -> FloatArray:
+    """States ``(N+1, 4)`` of the prediction model from ``q0`` and velocity ``v0`` (default 0).
+
+    ``q_{k+1} = q_k + c_k u_k + (h_k - c_k) u_{k-1}`` (:mod:`.problem`); with
+    ``time_constant = 0`` the integrator ``q_{k+1} = q_k + h_k u_k``.
+    """
+    _, lead = lag_coefficients(step_lengths, time_constant)
+    previous = np.vstack([np.zeros((1, 4)) if v0 is None else np.asarray(v0, dtype=float)[None, :], u[:-1]])
     q = np.empty((len(u) + 1, 4))
     q[0] = q0
-    np.cumsum(step_lengths[:, None] * u, axis=0, out=q[1:])
+    np.cumsum(lead[:, None] * u + (step_lengths - lead)[:, None] * previous, axis=0, out=q[1:])
     q[1:] += q0
     return q
 
@@ -54,17 +63,19 @@ def rollout(q0: FloatArray, u: FloatArray, step_lengths: FloatArray) -> FloatArr
 class WarmStarter:
     """Shifts a previous solution to a new tick."""
 
-    def __init__(self, layout: QpLayout):
+    def __init__(self, layout: QpLayout, time_constant: float = 0.0):
         self.layout = layout
+        self.time_constant = time_constant
         rows = layout.rows
         #: variables and rows that belong to step k, one row of this matrix per step (shifted together)
         self._input_vars = np.hstack([layout.up, layout.um])  # (N, 8)
         self._dyn_rows = rows.dyn  # duals: costates, carried as they are
         #: rows whose duals balance per-step cost terms (weights scale with the step length)
         self._rate_rows = np.hstack([rows.flow[:, None], rows.power[:, None], rows.stroke, rows.bound_up,
-                                     rows.bound_um])  # (N, 13)
+                                     rows.bound_um, rows.ramp])  # (N, 17)
 
-    def predict(self, previous: Solution | None, times: FloatArray, q0: FloatArray) -> Prediction | None:
+    def predict(self, previous: Solution | None, times: FloatArray, q0: FloatArray,
+                v0: FloatArray | None = None) -> Prediction | None:
         """The previous plan carried over to step ``times``, or None when there is none usable.
 
         None on the first tick, after a failure or :meth:`reset`, and when time went
@@ -76,7 +87,7 @@ class WarmStarter:
         middle = 0.5 * (times[:-1] + times[1:])
         old = np.clip(np.searchsorted(previous.times, middle, side="right") - 1, 0, lay.steps - 1)
         inputs = previous.z[self._input_vars][old]
-        q_lin = rollout(q0, inputs[:, :4] - inputs[:, 4:], np.diff(times))
+        q_lin = rollout(q0, inputs[:, :4] - inputs[:, 4:], np.diff(times), v0, self.time_constant)
         z = np.empty(lay.n_var)
         z[lay.dx] = q_lin - q0
         z[self._input_vars] = inputs
@@ -86,8 +97,8 @@ class WarmStarter:
         y[self._rate_rows] = scale * previous.y[self._rate_rows][old]
         return Prediction(q_lin, z, y)
 
-    def cold(self, times: FloatArray, q0: FloatArray, u_ref: FloatArray) -> Prediction:
+    def cold(self, times: FloatArray, q0: FloatArray, u_ref: FloatArray, v0: FloatArray | None = None) -> Prediction:
         """A first guess without a previous plan: the reference rates rolled out from the measured state."""
         up, um = split_velocity(u_ref)
-        q_lin = rollout(q0, u_ref, np.diff(times))
+        q_lin = rollout(q0, u_ref, np.diff(times), v0, self.time_constant)
         return Prediction(q_lin, self.layout.join(q_lin - q0, up, um), np.zeros(self.layout.n_con))

@@ -25,6 +25,8 @@ from .results import CyclePlan, ProfileKind
 
 #: A target landscape: a terrain spec, a height map, or any ``z = f(x, y)`` on site arrays.
 TargetLike = Union[TerrainSpec, HeightMap, Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]]
+#: Where a cycle may remove soil: ``inside = region(x, y)`` on site arrays.
+Region = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.bool_]]
 
 
 class PlanningPlugin(Plugin, abc.ABC):
@@ -35,9 +37,14 @@ class PlanningPlugin(Plugin, abc.ABC):
     @abc.abstractmethod
     def plan_cycle(self, current: HeightMap, target: TargetLike, base: BasePose, swing: float,
                    start_q: ArrayLike, dump_site: Sequence[float],
-                   previous: ProfileKind | None = None) -> CyclePlan:
+                   previous: ProfileKind | None = None, *, kind: ProfileKind | None = None,
+                   region: Region | None = None) -> CyclePlan:
         """Plan one dig cycle in the excavation plane at ``swing`` from configuration ``start_q``.
 
         ``dump_site`` is a site point ``(x, y)`` or ``(x, y, z)``; ``previous`` is the profile
-        of the last cycle in this plane (for the tip-grading hysteresis).
+        of the last cycle in this plane (for the tip-grading hysteresis). ``kind`` is the profile
+        the caller decided on (None: the plugin selects it); if it cannot be planned the outcome
+        says so, and ``plan.kind`` is always what was actually planned. ``region(x, y) -> bool``
+        (site arrays) is where the cycle may remove soil (None: everywhere); outside it the
+        ground counts as done, while the map there still counts for collisions.
         """

@@ -44,6 +44,37 @@ def filled_heights(current: HeightMap, unknown_margin: float) -> FloatArray | No
     return np.where(known, heights, filled)
 
 
+def clear_footprint(heights: FloatArray, grid: GridSpec, base: BasePose, length: float, width: float,
+                    margin: float) -> FloatArray:
+    """Heights with the cells under the crawler (``length`` x ``width`` at the base pose, ``margin`` around it)
+    set to the ground it stands on, ``base.z``.
+
+    Nothing but the machine is there; what the map shows there (ghost cells of the tracks that
+    the mapper's self-filter missed) would otherwise be spread under the house by the
+    collision field and block every plan at its start. A copy when anything changes.
+    """
+    half = np.array([length, width]) / 2.0 + margin
+    reach = float(np.hypot(*half))
+    (x0, y0), cell = grid.origin, grid.cell
+    ny, nx = grid.shape
+    ix = slice(max(int(np.floor((base.x - reach - x0) / cell)), 0), min(int(np.ceil((base.x + reach - x0) / cell)), nx))
+    iy = slice(max(int(np.floor((base.y - reach - y0) / cell)), 0), min(int(np.ceil((base.y + reach - y0) / cell)), ny))
+    if ix.start >= ix.stop or iy.start >= iy.stop:
+        return heights
+    cx = x0 + (np.arange(ix.start, ix.stop) + 0.5) * cell - base.x
+    cy = y0 + (np.arange(iy.start, iy.stop) + 0.5) * cell - base.y
+    c, s = np.cos(base.yaw), np.sin(base.yaw)
+    along = c * cx[None, :] + s * cy[:, None]  # cell centres in the crawler frame
+    across = -s * cx[None, :] + c * cy[:, None]
+    inside = (np.abs(along) <= half[0]) & (np.abs(across) <= half[1])
+    if not inside.any():
+        return heights
+    out = np.array(heights, dtype=float)
+    window = out[iy, ix]
+    window[inside] = base.z
+    return out
+
+
 def sample_clamped(grid: GridSpec, values: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
     """Bilinear heights at site points; points off the grid take the nearest border value."""
     ny, nx = grid.shape

@@ -27,6 +27,10 @@ class PlannerConfig(PluginConfig):
     reach_margin: float = Field(0.3, ge=0.0, description="kept off the workspace boundary [m]")
     max_unknown_fraction: float = Field(0.3, ge=0.0, le=1.0, description="share of the worked interval that may "
                                                                           "be unobserved before MAP_UNKNOWN")
+    region_batter: degrees(ge=0, le=90) = Field(45.0, description="slope the target rises at toward the ground "
+                                                                  "outside the cycle's region (a bucket cannot "
+                                                                  "cut a vertical face at its edge); 0: none "
+                                                                  "[deg]")
     unknown_margin: float = Field(0.3, ge=0.0, description="added to the nearest known height for unobserved "
                                                            "cells in collision checks [m]")
 
@@ -100,6 +104,17 @@ class PlannerConfig(PluginConfig):
                                                            "conveying [m]")
     dump_clearance: float = Field(0.8, ge=0.0, description="bucket clearance over the dump site [m]")
     shortcut: bool = Field(True, description="replace runs of lattice steps by straight segments where free")
+    footprint_margin: float = Field(0.3, ge=0.0, le=2.0, description="around the crawler's footprint, where the "
+                                                                     "collision field takes the ground as the "
+                                                                     "machine stands on it (the mapper's ghost "
+                                                                     "cells of the machine itself) [m]")
+
+    # ------------------------------------------------------------------ time allocation
+    pump_margin: float = Field(0.9, gt=0.0, le=1.0, description="share of the pump flow and of the hydraulic "
+                                                                "power a reference segment may ask for")
+    phase_pressure: tuple[float, float, float, float, float] = Field(
+        (100.0, 250.0, 200.0, 160.0, 100.0), description="nominal supply pressure of phases 1-5 (approach, cut, "
+                                                         "lift, convey, dump) for the power limit [bar]")
 
     @model_validator(mode="after")
     def _ordered(self) -> "PlannerConfig":
@@ -107,4 +122,6 @@ class PlannerConfig(PluginConfig):
             raise ValueError("fill_band must be [low, high] with low < 1 < high")
         if any(s <= 0 for s in self.dfs_step) or any(s <= 0 for s in self.astar_step):
             raise ValueError("lattice steps must be positive")
+        if any(not 0.0 < p <= 1000.0 for p in self.phase_pressure):
+            raise ValueError("phase_pressure must be in (0, 1000] bar")
         return self

@@ -28,6 +28,8 @@ from earthcut.model.terrain import heights as terrain_heights
 
 FloatArray = NDArray[np.float64]
 HeightFunction = Callable[[FloatArray, FloatArray], FloatArray]
+#: Where a cycle may remove soil: ``inside = region(x, y)`` on site arrays (as :data:`.base.Region`).
+Region = Callable[[FloatArray, FloatArray], NDArray[np.bool_]]
 
 #: Stand-in for "no bucket here" in envelopes (finite so that np.interp stays exact).
 UNTOUCHED = 1.0e3
@@ -101,13 +103,18 @@ class ExcavationPlane:
 
 def sample_plane(current: HeightMap, target: HeightFunction, base: BasePose, swing: float, width: float,
                  threshold: float, dr: float = 0.04, length: float = 13.0, lateral_samples: int = 5,
-                 arm_offset: float = 0.0, known: FloatArray | None = None) -> ExcavationPlane:
+                 arm_offset: float = 0.0, known: FloatArray | None = None,
+                 region: Region | None = None, batter: float = np.radians(45.0)) -> ExcavationPlane:
     """Sample the current, target and threshold lines of the plane at ``swing``.
 
     Unobserved bins of the current line are filled by linear interpolation along the
     radius from observed ones (and flagged in ``known``); where the target is undefined
     (NaN) it is taken as the highest current ground, i.e. nothing to dig there. ``known``:
     the map's heights with unobserved cells NaN (:func:`known_heights`), if already at hand.
+    ``region``: where soil may be removed; outside it the target is the current ground at
+    each sample (done: nothing to attack or grade there, while the current lines, which the
+    arm must clear, stay as they are), and inside it the target rises toward that ground at
+    ``batter`` (:func:`battered`).
     """
     n = int(np.ceil(length / dr))
     r = (np.arange(n) + 0.5) * dr
@@ -131,9 +138,30 @@ def sample_plane(current: HeightMap, target: HeightFunction, base: BasePose, swi
         top = np.interp(r, r[seen], top[seen])
     tgt = np.asarray(target(x_site, y_site), dtype=float) - base.z
     tgt = np.broadcast_to(tgt, x_site.shape)
+    if region is not None:
+        inside = np.broadcast_to(np.asarray(region(x_site, y_site), dtype=bool), x_site.shape)
+        tgt = np.where(inside, tgt, cur)  # NaN where unobserved: the highest ground across the width below
     tgt_top = np.max(np.where(np.isfinite(tgt), tgt, -np.inf), axis=1)
     undefined = ~np.isfinite(tgt_top)
     tgt_top = np.where(undefined, top, tgt_top)
+    if region is not None and batter > 0.0:
+        tgt_top = battered(r, tgt_top, top, ~inside.all(axis=1), batter)
     return ExcavationPlane(base=base, swing=float(swing), r=r, dr=dr, current=mean, current_max=top,
                            target=tgt_top, threshold=tgt_top + threshold, known=seen, lateral=lateral,
                            arm_offset=arm_offset)
+
+
+def battered(r: FloatArray, target: FloatArray, top: FloatArray, outside: NDArray[np.bool_],
+             batter: float) -> FloatArray:
+    """The target line raised to a batter slope ``batter`` [rad] down from the bins ``outside`` the region.
+
+    Outside the region the target is the current ground, so at the region's edge it steps up to it; a
+    bucket cannot cut a vertical face (its back would be in the ground beyond) nor round one off without
+    cutting outside. Inside, the target is therefore at least the cone ``target_j - tan(batter) |r - r_j|``
+    of every outside bin ``j``, but no higher than the highest current ground ``top``.
+    """
+    if not outside.any() or outside.all():
+        return target
+    cone = target[outside][None, :] - np.tan(batter) * np.abs(r[:, None] - r[outside][None, :])
+    raised = np.minimum(cone.max(axis=1), top)
+    return np.where(outside, target, np.maximum(target, raised))

@@ -91,7 +91,8 @@ def entry_ramp(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, r0:
     """Configurations of a feasible entry ramp onto ``(r0, z0)`` (empty if already on the ground), or None.
 
     Each of ``ramps`` is an angle to the line, which is inclined at ``slope_angle`` there
-    (so that a ramp onto a rising floor still comes out of the layer above it).
+    (so that a ramp onto a rising floor still comes out of the layer above it). A ramp whose tip
+    would pass below the target line is no ramp.
     """
     for beta in ramps:  # the gentle ramp first, a steeper one if it would start out of reach
         descent = beta + slope_angle
@@ -99,6 +100,8 @@ def entry_ramp(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, r0:
         if entry is None:
             continue  # this ramp never comes out of the ground: it cannot be entered from above
         ramp_r, ramp_z = entry[0][:-1], entry[1][:-1]  # the last ramp point is the start itself
+        if np.any(ramp_z < plane.at(plane.target, ramp_r)):
+            continue  # the ramp would cut below the target (beyond a region's edge the target is the ground)
         if ramp_r.size == 0:
             start = arm.machine.kinematics.ik(r0, z0, arm.bucket_angle_for(np.pi + slope_angle, alpha), swing)
             return np.zeros((0, 4)) if start.ok and out_of_ground(arm, plane, start.q) else None

@@ -10,8 +10,14 @@ One call plans one dig cycle in one excavation plane:
 4. plan phases 1, 3, 4, 5 with A* on the 4D lattice (:mod:`.astar`) against the map —
    phase 1 against the current map (through a hover pose above the point of attack),
    phases 3-5 against the map with the planned cut applied, 3 and 4 without spilling;
-5. allocate time to every phase at the actuators' reference velocities
-   (:mod:`.time_allocation`).
+5. allocate time to every phase at the actuators' reference velocities, within the
+   pump's flow and the engine's power (:mod:`.time_allocation`).
+
+The caller may force the profile (``kind``: the task tree decides between normal digging
+and tip grading) and confine the cycle to a region of the site (``region``: the base
+location's share of the ROI; outside it the ground counts as done). The collision field
+takes the ground under the crawler (plus ``footprint_margin``) as the ground the machine
+stands on, so that map cells of the machine itself never block its own plans.
 
 Failures come back as an :class:`~.results.Outcome` with a sentence, never as an
 exception, so the behaviour tree can move the base, stop digging or report.
@@ -28,18 +34,20 @@ from numpy.typing import ArrayLike, NDArray
 from earthcut.model.frames import BasePose, wrap_angle
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.machine import Machine
+from earthcut.model.trajectory import Trajectory
+from earthcut.model.units import BAR
 
 from .arm import ArmModel
 from .astar import AStarResult, LatticeAStar
 from .base import PlanningPlugin, TargetLike
-from .collision import CollisionField, filled_heights
+from .collision import CollisionField, clear_footprint, filled_heights
 from .config import PlannerConfig
-from .excavation_plane import ExcavationPlane, height_function, known_heights, sample_plane
+from .excavation_plane import ExcavationPlane, Region, height_function, known_heights, sample_plane
 from .normal_digging import ProfileAttempt, attack_poses, make_search, plan_normal_digging
-from .profile_selection import select_profile
+from .profile_selection import lowered, select_profile
 from .results import PHASES, CyclePlan, DiggingProfile, Outcome, PhasePath, ProfileKind, Selection
 from .swept_volume import apply_cut
-from .time_allocation import allocate
+from .time_allocation import PumpLimits, allocate
 from .tip_grading import UNREACHABLE_REST, plan_tip_grading
 from .waypoints import dump_poses, hover_pose, lift_pose, transit_pose
 
@@ -65,18 +73,32 @@ class ExcavationPlanner(PlanningPlugin):
     # ------------------------------------------------------------------ building blocks
 
     def excavation_plane(self, current: HeightMap, target: TargetLike, base: BasePose, swing: float,
-                         known: FloatArray | None = None) -> ExcavationPlane:
+                         known: FloatArray | None = None, region: Region | None = None) -> ExcavationPlane:
         """Current, target and threshold lines of the plane at ``swing`` (``known``: the map's heights with
-        unobserved cells NaN, if already at hand)."""
+        unobserved cells NaN, if already at hand; ``region``: where soil may be removed)."""
         c = self.config
         return sample_plane(current, height_function(target), base, swing, self.arm.width, c.grading_threshold,
-                            c.plane_step, c.plane_length, c.lateral_samples, self.machine.spec.arm_offset, known)
+                            c.plane_step, c.plane_length, c.lateral_samples, self.machine.spec.arm_offset, known,
+                            region, c.region_batter)
 
-    def select(self, plane: ExcavationPlane, previous: ProfileKind | None = None) -> Selection:
-        """Profile selection in a plane (see :mod:`.profile_selection`)."""
+    def select(self, plane: ExcavationPlane, previous: ProfileKind | None = None, kind: ProfileKind | None = None,
+               min_volume: float | None = None) -> Selection:
+        """Profile selection in a plane (see :mod:`.profile_selection`); ``kind`` forces the profile."""
         can_attack = lambda point: bool(attack_poses(self.arm, plane, self.config, point, plane.swing))  # noqa: E731
         return select_profile(plane, self.reach, self.config, self.r_near, self.machine.bucket_capacity,
-                              self.arm.width, previous, self.arm, can_attack)
+                              self.arm.width, previous, self.arm, can_attack, force=kind, min_volume=min_volume)
+
+    def select_forced(self, plane: ExcavationPlane, previous: ProfileKind | None,
+                      kind: ProfileKind | None) -> tuple[ExcavationPlane, Selection]:
+        """:meth:`select`; forced normal digging on ground the planner's threshold leaves to tip grading
+        attacks any soil above ``done_tolerance`` instead (the plane with its threshold lowered so)."""
+        selection = self.select(plane, previous, kind)
+        low = self.config.done_tolerance
+        if kind == ProfileKind.NORMAL and selection.outcome == Outcome.NO_FEASIBLE_PROFILE \
+                and self.config.grading_threshold > low:
+            plane = lowered(plane, low)
+            selection = self.select(plane, None, kind, min_volume=0.0)
+        return plane, selection
 
     def plan_profile(self, plane: ExcavationPlane, selection: Selection) -> ProfileAttempt:
         """Phase 2 for a selection whose outcome is OK.
@@ -118,8 +140,14 @@ class ExcavationPlanner(PlanningPlugin):
 
     def plan_cycle(self, current: HeightMap, target: TargetLike, base: BasePose, swing: float,
                    start_q: ArrayLike, dump_site: Sequence[float],
-                   previous: ProfileKind | None = None) -> CyclePlan:
-        """Five phase trajectories of one dig cycle, or the outcome that says why not."""
+                   previous: ProfileKind | None = None, *, kind: ProfileKind | None = None,
+                   region: Region | None = None) -> CyclePlan:
+        """Five phase trajectories of one dig cycle, or the outcome that says why not.
+
+        ``kind`` forces the profile (None: the planner selects it); ``region`` says where the cycle may
+        remove soil, ``region(x, y) -> bool`` on site arrays (None: everywhere). ``plan.kind`` is the
+        profile actually planned (normal digging that finds no cut near the machine grades instead).
+        """
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
         start_q = np.asarray(start_q, dtype=float)
@@ -129,8 +157,8 @@ class ExcavationPlanner(PlanningPlugin):
             return CyclePlan(Outcome.INVALID_START, f"start configuration {np.round(start_q, 3)} is outside the "
                                                     f"strokes")
         known = known_heights(current)
-        plane = self.excavation_plane(current, target, base, swing, known)
-        selection = self.select(plane, previous)
+        plane = self.excavation_plane(current, target, base, swing, known, region)
+        plane, selection = self.select_forced(plane, previous, kind)
         if selection.outcome != Outcome.OK:
             timings["profile_ms"] = (time.perf_counter() - t0) * 1e3
             return CyclePlan(selection.outcome, selection.message, selection=selection, timings_ms=timings,
@@ -149,14 +177,20 @@ class ExcavationPlanner(PlanningPlugin):
             return CyclePlan(plan.outcome, plan.message, kind=profile.kind, selection=selection, profile=profile,
                              paths=plan.paths, timings_ms=timings, plane=plane)
         paths = plan
-        v_ref = self.machine.hydraulics.reference_velocity
         knots = [paths[0].q, profile.q, paths[1].q, paths[2].q, paths[3].q]
-        phases = tuple(allocate(q, v_ref, f"phase {i + 1}: {name}") for i, (name, q) in enumerate(zip(PHASES, knots)))
+        phases = tuple(self.allocate(q, i, f"phase {i + 1}: {name}") for i, (name, q) in enumerate(zip(PHASES, knots)))
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
         note = "" if profile.in_band else f" (volume {profile.volume:.2f} m^3 outside the band of the aim)"
         return CyclePlan(Outcome.OK, f"{selection.message}; expected {profile.volume:.2f} m^3{note}",
                          kind=profile.kind, selection=selection, profile=profile, phases=phases, paths=tuple(paths),
                          expected_volume=profile.volume, timings_ms=timings, plane=plane)
+
+    def allocate(self, q: ArrayLike, phase: int, label: str = "") -> Trajectory:
+        """Time allocation of phase ``phase`` (0-4) through knots ``q``: reference velocities, ``pump_margin``
+        of the pump flow and of the hydraulic power at the phase's nominal pressure."""
+        hydraulics, c = self.machine.hydraulics, self.config
+        pump = PumpLimits(hydraulics, c.phase_pressure[phase] * BAR, c.pump_margin)
+        return allocate(q, hydraulics.reference_velocity, label, pump=pump)
 
     def plan_phases(self, current: HeightMap, known: FloatArray, plane: ExcavationPlane, profile: DiggingProfile,
                     base: BasePose, start_q: FloatArray, dump_site: Sequence[float],
@@ -167,6 +201,8 @@ class ExcavationPlanner(PlanningPlugin):
         if filled is None:
             return CyclePlan(Outcome.MAP_UNKNOWN, "the elevation map has no observed cell")
         grid = current.grid
+        under = self.machine.spec.undercarriage
+        filled = clear_footprint(filled, grid, base, under.length, under.width, c.footprint_margin)
         cut = apply_cut(HeightMap(grid, filled), plane, profile.envelope, self.arm.width).heights
         swing = plane.swing
         paths: list[PhasePath] = []

@@ -17,11 +17,18 @@ line in a grading pose (and on the start of an entry ramp onto it). Then:
 
 Re-evaluated every cycle, so soil that piles up or slips back switches tip grading
 back to normal digging.
+
+The caller (the task tree) may ``force`` the profile: normal digging then ignores the
+hysteresis and is never replaced by tip grading here (the planner lowers the threshold
+when no stretch qualifies, :func:`lowered`); tip grading skips normal digging. A forced
+profile that the plane cannot take answers NO_FEASIBLE_PROFILE, or NOTHING_TO_DIG when
+the dig interval holds no soil above the target.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -80,11 +87,14 @@ def _longest_run(mask: np.ndarray) -> np.ndarray:
 def select_profile(plane: ExcavationPlane, reach: ReachTable, config: PlannerConfig, r_near: float,
                    capacity: float, width: float, previous: ProfileKind | None = None,
                    arm: ArmModel | None = None,
-                   can_attack: Callable[[tuple[float, float]], bool] | None = None) -> Selection:
+                   can_attack: Callable[[tuple[float, float]], bool] | None = None,
+                   force: ProfileKind | None = None, min_volume: float | None = None) -> Selection:
     """Profile selection and point of attack for one plane.
 
     Normal digging works the reachable interval; tip grading the part of it where the
     tip can stand on the target in a grading pose (``grade_near`` - ``grade_far``).
+    ``force``: the profile the caller decided on (see the module); ``min_volume``: the
+    soil [m^3] a stretch needs for normal digging (default ``min_normal_volume`` bucketfuls).
     """
     dig = _longest_run(work_mask(plane, reach, r_near, config.r_max, config.reach_margin))
     if not dig.any():
@@ -108,22 +118,30 @@ def select_profile(plane: ExcavationPlane, reach: ReachTable, config: PlannerCon
                   soil_above_target=plane.area_between(plane.current, plane.target, dig) * width)
     # normal digging where a stretch above the threshold holds enough soil
     high = float(above[dig].max())
-    limit = config.hysteresis if previous == ProfileKind.TIP_GRADING else 0.0
-    if high > limit:
-        attack = point_of_attack(plane, dig, reach, config.reach_margin, config.min_normal_volume * capacity, width,
-                                 can_attack)
+    limit = config.hysteresis if previous == ProfileKind.TIP_GRADING and force is None else 0.0
+    needed = config.min_normal_volume * capacity if min_volume is None else min_volume
+    if high > limit and force != ProfileKind.TIP_GRADING:
+        attack = point_of_attack(plane, dig, reach, config.reach_margin, needed, width, can_attack)
         if attack is not None:
             return Selection(Outcome.OK, f"normal digging, attack at r = {attack[0]:.2f} m, z = {attack[1]:.2f} m",
                              kind=ProfileKind.NORMAL, attack=attack, **common)
+    left = float(excess[dig].max()) > config.done_tolerance  # soil above the target in the dig interval
+    if force == ProfileKind.NORMAL and left:
+        return Selection(Outcome.NO_FEASIBLE_PROFILE, f"normal digging: no stretch above the threshold holding "
+                         f"{needed:.2f} m^3 where the bucket can attack", **common)
     # tip grading where the ground is still above the target and a grading pass reaches
-    if grade.any() and float(excess[grade].max()) > config.done_tolerance:
+    if force != ProfileKind.NORMAL and grade.any() and float(excess[grade].max()) > config.done_tolerance:
         return Selection(Outcome.OK, f"tip grading over {g_lo:.1f}-{g_hi:.1f} m (ground at most "
                          f"{float(excess[grade].max()) * 100:.0f} cm above the target; no stretch above the "
                          f"threshold holding {config.min_normal_volume * capacity:.2f} m^3)",
                          kind=ProfileKind.TIP_GRADING, **common)
+    where = f"grading reaches {g_lo:.1f}-{g_hi:.1f} m" if grade.any() else "no grading pass reaches the target"
+    if force == ProfileKind.TIP_GRADING and left:
+        soil = plane.area_between(plane.current, plane.target + config.done_tolerance, dig) * width
+        return Selection(Outcome.NO_FEASIBLE_PROFILE, f"tip grading: {soil:.2f} m^3 above the target in "
+                         f"{r_lo:.1f}-{r_hi:.1f} m lie where no grading pass reaches ({where})", **common)
     rest = plane.area_between(plane.current, plane.target + config.done_tolerance,
                               (plane.r >= r_near) & (excess > config.done_tolerance)) * width
-    where = f"grading reaches {g_lo:.1f}-{g_hi:.1f} m" if grade.any() else "no grading pass reaches the target"
     note = f"; {rest:.2f} m^3 remain where this base cannot finish them" if rest > 0.005 else ""
     return Selection(Outcome.NOTHING_TO_DIG, f"nothing left to dig or grade from here ({where}){note}", **common)
 
@@ -168,3 +186,9 @@ def point_of_attack(plane: ExcavationPlane, mask: np.ndarray, reach: ReachTable,
         if can_attack is None or can_attack(point):
             return point
     return None
+
+
+def lowered(plane: ExcavationPlane, height: float) -> ExcavationPlane:
+    """The plane with its threshold line ``height`` above the target (forced normal digging on ground the
+    planner's threshold would leave to tip grading)."""
+    return replace(plane, threshold=plane.target + height)

@@ -11,7 +11,12 @@
   the map at every swing angle of the sweep, so phase 4 always has a free path;
 * **carry** (end of phase 4): turned toward the dump site, the bucket pin so high that
   the bucket hanging open, edge straight down, is ``dump_clearance`` above the ground
-  (or the given dump height) there; holding;
+  (or the given dump height) there; holding. Radially the pin is placed so that the
+  soil lands on the site: opening the bucket about its pin, the soil pours over the
+  cutting edge while the opening turns from the spill angle to :data:`EMPTY_TILT` from
+  straight up, so it falls around where the edge is halfway through (:func:`release_offset`,
+  about the pin's radius) — not where the closed bucket's tip was, which is 1.7 m nearer
+  the cabin, nor where the opened bucket's tip ends, 1.8 m beyond;
 * **dump** (end of phase 5): the same arm pose with the bucket fully opened, so the
   soil falls out.
 
@@ -37,6 +42,9 @@ FloatArray = NDArray[np.float64]
 CARRY_ANGLES = np.radians([-180.0, -170.0, -190.0, -160.0, -200.0])
 #: How far inside the spill angle the lift and carry poses hold the bucket [rad].
 HOLD_MARGIN = np.radians(5.0)
+#: Tilt of the opening from straight up at which an opening bucket holds nothing any more (its
+#: opening turned 45 deg past horizontal) [rad].
+EMPTY_TILT = np.radians(135.0)
 
 
 def _drop(arm: ArmModel, phi: FloatArray) -> FloatArray:
@@ -46,6 +54,17 @@ def _drop(arm: ArmModel, phi: FloatArray) -> FloatArray:
     tip_z = arm.lengths[2] * s[:, 0]
     z = s * shell[None, :, 0] + c * shell[None, :, 1]
     return tip_z - z.min(axis=1)
+
+
+def release_offset(arm: ArmModel) -> float:
+    """Radius of the cutting edge relative to the bucket pin when half of the load has poured out [m].
+
+    The bucket holds less the further its opening tilts past the spill angle, down to nothing at
+    :data:`EMPTY_TILT`; half has gone at the tilt halfway between the two, where the bucket angle
+    (pin -> edge) is that tilt less 180 deg.
+    """
+    tilt = 0.5 * (arm.spill_angle + EMPTY_TILT)
+    return float(arm.lengths[2] * np.cos(tilt - np.pi))
 
 
 def hover_pose(arm: ArmModel, field: CollisionField, q_attack: FloatArray, margin: float = 0.15) -> FloatArray | None:
@@ -140,7 +159,9 @@ def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: 
                margin: float) -> tuple[FloatArray, FloatArray] | None:
     """Phase-4 goal (carry over the dump site) and phase-5 goal (bucket opened), or None.
 
-    The ground at the dump site is ``field``'s (unless ``dump_site`` gives its height).
+    The ground at the dump site is ``field``'s (unless ``dump_site`` gives its height). Candidates put
+    the point where the soil lands (:func:`release_offset` from the bucket pin) at the site's radius
+    first, then up to 0.5 m, 1 m, ... off it.
     """
     dx, dy = float(dump_site[0]) - base.x, float(dump_site[1]) - base.y
     swing = float(wrap_angle(np.arctan2(dy, dx) - base.yaw))
@@ -152,24 +173,43 @@ def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: 
         ys = float(dump_site[1]) + np.linspace(-1.0, 1.0, 9)
         gx, gy = np.meshgrid(xs, ys)
         top = float(sample_clamped(field.grid, field.heights, gx, gy).max()) - base.z
-    radii = reach + np.array([0.0, -0.5, 0.5, -1.0, 1.0, -1.5, -2.0])
-    rr, pp = (a.ravel() for a in np.meshgrid(radii, CARRY_ANGLES, indexing="ij"))
+    offsets = np.array([0.0, -0.5, 0.5, -1.0, 1.0, -1.5, -2.0])  # of the landing point from the site
+    extras = np.array([0.0, 0.5, 1.0, 2.0])  # carry heights above the lowest
+    # candidates (offset, extra, carry angle), in that order of priority
+    oo, ee, pp = (a.ravel() for a in np.meshgrid(np.arange(len(offsets)), extras, CARRY_ANGLES, indexing="ij"))
+    length = float(arm.lengths[2])
+    rr = reach - release_offset(arm) + offsets[oo] + length * np.cos(pp)  # the carried bucket's tip
     # high enough that the bucket, swinging open through edge-straight-down, still clears the site
-    hang = float(arm.lengths[2]) + 0.1
-    for extra in (0.0, 0.5, 1.0, 2.0):
-        zz = top + clearance + hang + float(arm.lengths[2]) * np.sin(pp) + extra
-        result = arm.machine.kinematics.ik(rr, zz, pp, swing)
-        carry = result.q[result.ok]
-        if not len(carry):
-            continue
-        dump = carry.copy()
-        dump[:, 3] = arm.machine.length_min[2] + 0.02  # bucket cylinder retracted: bucket opened
-        held, opened = arm.pose_of(carry), arm.pose_of(dump)
-        # the first candidate that clears the ground holding the soil and, opened, lets go and still clears it
-        index = field.swing_index(carry[:, 0])
-        good = (field.clearance(index, held) >= margin) & arm.holds(held.bucket_angle, HOLD_MARGIN)
-        good &= ~arm.holds(opened.bucket_angle, 0.0) & (field.clearance(index, opened) >= margin)
-        hits = np.flatnonzero(good)
-        if hits.size:
-            return carry[hits[0]], dump[hits[0]]
+    hang = length + 0.1
+    zz = top + clearance + hang + length * np.sin(pp) + ee
+    result = arm.machine.kinematics.ik(rr, zz, pp, swing)
+    carry, rank = result.q[result.ok], oo[result.ok]
+    if not len(carry):
+        return None
+    dump = carry.copy()
+    dump[:, 3] = arm.machine.length_min[2] + 0.02  # bucket cylinder retracted: bucket opened
+    held, opened = arm.pose_of(carry), arm.pose_of(dump)
+    # candidates that clear the ground holding the soil and, opened, let go and still clear it; nearest the
+    # site first, there one that empties the bucket (opening tilted past EMPTY_TILT) if any, then the lowest
+    index = field.swing_index(carry[:, 0])
+    good = (field.clearance(index, held) >= margin) & arm.holds(held.bucket_angle, HOLD_MARGIN)
+    good &= ~arm.holds(opened.bucket_angle, 0.0) & (field.clearance(index, opened) >= margin)
+    empties = arm.opening_up(opened.bucket_angle) <= np.cos(EMPTY_TILT)
+    hits = np.flatnonzero(good)
+    if hits.size:
+        best = hits[np.lexsort((hits, ~empties[hits], rank[hits]))[0]]
+        return carry[best], dump[best]
+    return None
+    dump = carry.copy()
+    dump[:, 3] = arm.machine.length_min[2] + 0.02  # bucket cylinder retracted: bucket opened
+    held, opened = arm.pose_of(carry), arm.pose_of(dump)
+    # candidates that clear the ground holding the soil and, opened, let go and still clear it; the first
+    # that empties the bucket (opening tilted past EMPTY_TILT) if any, else the first that lets go
+    index = field.swing_index(carry[:, 0])
+    good = (field.clearance(index, held) >= margin) & arm.holds(held.bucket_angle, HOLD_MARGIN)
+    good &= ~arm.holds(opened.bucket_angle, 0.0) & (field.clearance(index, opened) >= margin)
+    empties = good & (arm.opening_up(opened.bucket_angle) <= np.cos(EMPTY_TILT))
+    hits = np.flatnonzero(empties) if empties.any() else np.flatnonzero(good)
+    if hits.size:
+        return carry[hits[0]], dump[hits[0]]
     return None

@@ -1,0 +1,31 @@
+"""Why a task leaf failed: numeric codes, stable for reports (in the style of Nav2's error codes).
+
+A failing leaf puts the code and a sentence in its ``feedback_message`` and the
+mission log, so an operator and a script reading ``report.json`` see the same reason.
+Planner outcomes and MPC error codes keep their own numbers; these say which task
+step gave up.
+"""
+
+from __future__ import annotations
+
+import enum
+
+
+class TaskError(enum.IntEnum):
+    NONE = 0
+    NO_PLAN = 701  #: a phase started with no usable cycle plan on the blackboard
+    PHASE_TIMEOUT = 702  #: a phase did not reach its end within its time limit
+    MPC_SAFE_STOP = 703  #: the MPC returned a safe stop (its own code in the message)
+    PLANNER_FAILED = 704  #: the planner found no cycle in any plane (its outcome in the message)
+    PLANNING_TIMEOUT = 705  #: the planner did not answer within its time limit
+    NOTHING_TO_DIG = 706  #: the planner finds nothing left to dig in this base location's share
+    NO_MAP = 707  #: no elevation map on the blackboard yet
+    EMPTY_SHARE = 708  #: this base location has no part of the ROI
+    OUTSIDE_STROKE = 710  #: a cylinder beyond its stroke
+    BODY_IN_GROUND = 711  #: boom, stick or house below the mapped ground
+    NO_CALIBRATION = 720  #: no calibration file and nominal extrinsics not allowed
+    BAD_CALIBRATION = 721  #: the calibration file is missing or unreadable
+    DRIVE_TIMEOUT = 730  #: the crawler did not arrive in time
+
+    def tag(self) -> str:
+        return f"[{self.value} {self.name}]"

@@ -1,0 +1,229 @@
+"""``PlanCycle``: the first node of a dig cycle — choose an excavation plane and plan its five phases.
+
+The tree has already chosen the profile (this leaf's ``profile``: the TipGrading branch
+asks for tip grading, NormalDig for normal digging); the leaf chooses *where*: among the
+excavation planes covering this base location's share of the ROI (:mod:`earthcut.model.work_share`),
+the one whose bucket strip holds the most soil above the target on the map, then the
+next ones if the planner finds nothing to do there. The planner is told the share, so
+it never attacks outside it.
+
+Lifecycle:
+
+* ``initialise`` — snapshot the map and the estimated configuration, hand the planning
+  to a worker thread, note the machine time the plan is due;
+* ``update`` — RUNNING (valves neutral, the arm holds) until the plan is ready: on a
+  real machine (``backend.realtime``) as soon as the worker is done, within
+  ``max_planning_time``; in simulation at exactly ``planning_time`` of machine time
+  after the start, waiting for the worker if needed, so the same mission and seed
+  give the same run whatever the CPU. Then SUCCESS with the plan on ``plan``, or
+  FAILURE with a :class:`TaskError` code and the planner's sentence;
+* ``terminate`` — a plan not collected is abandoned (the worker's answer is dropped).
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from py_trees.common import Status
+from pydantic import Field
+
+from earthcut.model.frames import wrap_angle
+from earthcut.model.grid import HeightMap
+from earthcut.model.messages import ActuatorCommand
+from earthcut.model.terrain import heights
+from earthcut.model.work_share import WorkShare, polygon_contains
+from earthcut.plugins.planning.base import PlanningPlugin
+from earthcut.plugins.planning.results import CyclePlan, Outcome, ProfileKind
+
+from . import keys
+from .errors import TaskError
+from .leaf import Leaf, LeafConfig, Port
+from .state import current_share, estimated_state
+
+_KINDS = {"normal_digging": ProfileKind.NORMAL, "tip_grading": ProfileKind.TIP_GRADING}
+
+
+@dataclass(frozen=True)
+class PlaneChoice:
+    """An excavation plane and the soil its bucket strip holds above the target (beyond tolerance)."""
+
+    swing: float
+    excess: float  # m^3 on the map
+
+
+@dataclass(frozen=True)
+class PlanAnswer:
+    """What the worker hands back: the chosen plan (or the last failure) and the planes it tried."""
+
+    plan: CyclePlan
+    swing: float
+    tried: tuple[tuple[float, str], ...]  # (swing, outcome name) per plane tried
+    wall_ms: float
+
+
+def rank_planes(share: WorkShare, estimate: HeightMap, target: Any, tolerance: float,
+                bucket_width: float) -> list[PlaneChoice]:
+    """The share's planes, most soil above ``target + tolerance`` in the bucket strip first."""
+    grid = estimate.grid
+    xs, ys = grid.centres()
+    inside = share.contains(xs, ys) & np.isfinite(estimate.heights)
+    if not inside.any() or not share.planes:
+        return [PlaneChoice(s, 0.0) for s in share.planes]
+    x, y = xs[inside], ys[inside]
+    excess = np.maximum(estimate.heights[inside] - heights(target, x, y) - tolerance, 0.0) * grid.cell**2
+    dx, dy = x - share.base.x, y - share.base.y
+    bearing = np.arctan2(dy, dx) - share.base.yaw
+    radius = np.maximum(np.hypot(dx, dy), 1e-6)
+    choices = []
+    for swing in share.planes:  # a few planes: the cells are vectorised
+        lateral = np.abs(np.sin(wrap_angle(bearing - swing))) * radius
+        ahead = np.cos(wrap_angle(bearing - swing)) > 0.0
+        strip = ahead & (lateral <= 0.5 * bucket_width)
+        choices.append(PlaneChoice(swing, float(excess[strip].sum())))
+    return sorted(choices, key=lambda c: -c.excess)
+
+
+class PlanCycle(Leaf):
+    """Plan one dig cycle of the profile the tree chose, in the plane of the share with most soil left."""
+
+    summary = "choose a plane of the share, plan the cycle's five phases"
+    requires = ("planning",)
+    inputs = {
+        "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate"),
+        "target": Port(keys.TARGET, "target landscape"),
+        "base": Port(keys.BASE_LOCATION, "base location being worked"),
+        "shares": Port(keys.WORK_SHARES, "each base location's share of the ROI"),
+        "dump_site": Port(keys.DUMP_SITE, "where the bucket is emptied"),
+        "tolerances": Port(keys.TOLERANCES, "the mission's tolerances"),
+        "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
+    }
+    outputs = {
+        "plan": Port(keys.CYCLE_PLAN, "the cycle plan the phase nodes track"),
+        "command": Port(keys.MACHINE_COMMAND, "velocities commanded (zero: holding while planning)"),
+    }
+
+    class Config(LeafConfig):
+        profile: Literal["normal_digging", "tip_grading"] = Field(
+            description="the digging profile the tree chose for this cycle")
+        planning_time: float = Field(1.0, gt=0, le=30,
+                                     description="machine time after which a simulated run takes up the plan [s]")
+        max_planning_time: float = Field(20.0, gt=0, description="give up waiting for the planner after this [s]")
+        max_planes: int = Field(4, ge=1, description="planes tried per cycle before giving up")
+        region_margin: float = Field(1.0, ge=0, description="how far beyond the share the cut may reach [m]: a face "
+                                                            "cannot stand vertical at the ROI's edge, so the planner's "
+                                                            "batter must start outside it")
+
+    _executor: ThreadPoolExecutor | None = None
+
+    def initialise(self) -> None:
+        self._future: Future[PlanAnswer] | None = None
+        self._cycle = None
+        self._started = self.context.now()
+        kind = _KINDS[self.config.profile]
+        log = self.context.log
+        self._cycle = log.begin_cycle(kind.value, self._started)
+        try:
+            estimate: HeightMap = self.read("elevation")
+        except KeyError:
+            self._early = (TaskError.NO_MAP, "no elevation map yet")
+            return
+        share = current_share(self)
+        if share is None or share.empty:
+            self._early = (TaskError.EMPTY_SHARE, "this base location has no part of the ROI to work")
+            return
+        self._early = None
+        snapshot = HeightMap(estimate.grid, estimate.heights.copy(),
+                             None if estimate.variance is None else estimate.variance.copy())
+        state = estimated_state(self)
+        job = dict(estimate=snapshot, target=self.read("target"), share=share, start_q=np.array(state.q),
+                   dump_site=tuple(self.read("dump_site")), kind=kind,
+                   tolerance=float(self.read("tolerances").final))
+        if PlanCycle._executor is None:
+            PlanCycle._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="earthcut-planner")
+        self._future = PlanCycle._executor.submit(self._plan, **job)
+        self.feedback_message = f"planning {self.config.profile.replace('_', ' ')}"
+
+    def _plan(self, estimate: HeightMap, target: Any, share: WorkShare, start_q: np.ndarray,
+              dump_site: tuple[float, ...], kind: ProfileKind, tolerance: float) -> PlanAnswer:
+        """Runs in the worker: plan in the best planes until one gives a cycle."""
+        planner: PlanningPlugin = self.context.plugins["planning"]  # type: ignore[assignment]
+        width = float(self.context.require_machine().spec.bucket.width)
+        ranked = rank_planes(share, estimate, target, tolerance, width)[: self.config.max_planes]
+        start = time.perf_counter()
+        tried: list[tuple[float, str]] = []
+        plan = CyclePlan(Outcome.NOTHING_TO_DIG, "no plane in this share")
+        swing = float("nan")
+        previous = self.context.previous_kinds
+        base_index = share.index
+        margin = self.config.region_margin
+        region = lambda x, y: polygon_contains(share.polygon, np.asarray(x, float), np.asarray(y, float),  # noqa: E731
+                                               edge=margin)
+        for choice in ranked:
+            plan = planner.plan_cycle(estimate, target, share.base, choice.swing, start_q, dump_site,
+                                      previous=previous.get((base_index, round(choice.swing, 6))), kind=kind,
+                                      region=region)
+            swing = choice.swing
+            tried.append((choice.swing, plan.outcome.name))
+            if plan.ok:
+                break
+        return PlanAnswer(plan, swing, tuple(tried), (time.perf_counter() - start) * 1e3)
+
+    def update(self) -> Status:
+        cycle = self._cycle
+        if self._early is not None:
+            code, text = self._early
+            return self._fail(code, text)
+        self._hold()
+        assert self._future is not None
+        backend = self.context.require_backend()
+        waited = self.context.now() - self._started
+        if backend.realtime:
+            if not self._future.done():
+                if waited > self.config.max_planning_time:
+                    return self._fail(TaskError.PLANNING_TIMEOUT, f"no plan after {waited:.1f} s")
+                self.feedback_message = f"planning ({waited:.1f} s)"
+                return Status.RUNNING
+        elif waited + 1e-9 < self.config.planning_time:
+            self.feedback_message = f"planning ({waited:.1f} of {self.config.planning_time:g} s)"
+            return Status.RUNNING
+        answer = self._future.result()
+        self._future = None
+        plan = answer.plan
+        assert cycle is not None
+        cycle.swing, cycle.outcome, cycle.message = answer.swing, plan.outcome.name, plan.message
+        cycle.plan_ms = answer.wall_ms
+        if not plan.ok:
+            code = TaskError.NOTHING_TO_DIG if plan.outcome == Outcome.NOTHING_TO_DIG else TaskError.PLANNER_FAILED
+            tried = ", ".join(f"{np.degrees(s):.0f} deg: {o}" for s, o in answer.tried)
+            return self._fail(code, f"{plan.outcome.name}: {plan.message} (planes tried: {tried or 'none'})")
+        cycle.planned_kind = plan.kind.value if plan.kind else ""
+        cycle.expected_volume = plan.expected_volume
+        self.context.previous_kinds[(cycle.base_index, round(answer.swing, 6))] = plan.kind
+        self.write("plan", plan)
+        self.feedback_message = (f"cycle {cycle.index}: {cycle.planned_kind.replace('_', ' ')} at swing "
+                                 f"{np.degrees(answer.swing):.0f} deg, {plan.expected_volume:.2f} m^3 expected")
+        return Status.SUCCESS
+
+    def _hold(self) -> None:
+        backend = self.context.require_backend()
+        backend.command(ActuatorCommand(self.context.now(), np.zeros(4), hold=0.2))
+        self.write("command", np.zeros(4))
+
+    def _fail(self, code: TaskError, text: str) -> Status:
+        self.feedback_message = f"{code.tag()} {text}"
+        if self._cycle is not None:
+            self._cycle.status, self._cycle.end = "failure", self.context.now()
+            if not self._cycle.message:
+                self._cycle.outcome, self._cycle.message = code.name, text
+        return Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if getattr(self, "_future", None) is not None:
+            self._future.cancel()
+            self._future = None
+        if new_status == Status.INVALID and self._cycle is not None and self._cycle.status == "running":
+            self._cycle.status, self._cycle.end = "stopped", self.context.now()

@@ -1,0 +1,39 @@
+"""Helpers the task leaves share to read the machine's state and their base location's work.
+
+The phases and checks read the *estimated* state (the joint-state filter's, on the
+blackboard) rather than the raw measurement; a tree without the estimator leaf falls
+back to the backend's measured state, so a hand-written tree still runs.
+"""
+
+from __future__ import annotations
+
+from earthcut.model.messages import MachineState
+from earthcut.model.work_share import WorkShare
+
+from .leaf import Leaf
+
+
+def estimated_state(leaf: Leaf) -> MachineState:
+    """The filtered machine state if the estimator has written one this tick, else the measured one."""
+    backend = leaf.context.require_backend()
+    if "estimate" in leaf.ports:
+        try:
+            estimate = leaf.read("estimate")
+        except KeyError:
+            estimate = None
+        if estimate is not None and abs(estimate.time - backend.now()) < 1e-6:
+            return estimate
+    return backend.state()
+
+
+def current_share(leaf: Leaf) -> WorkShare | None:
+    """The work share of the base location being worked (ports ``shares`` and ``base``), if any."""
+    try:
+        shares = leaf.read("shares")
+        base = leaf.read("base")
+    except KeyError:
+        return None
+    for share in shares:
+        if share.base == base:
+            return share
+    return None

@@ -1,0 +1,82 @@
+"""``WithinWorkspace?``: the arm's strokes and its body boxes against the mapped ground, every tick.
+
+One of the safety guard's conditions. It fails when a measured cylinder length is beyond
+its stroke by more than ``stroke_margin`` or when a box of the boom, stick or house reaches more than
+``ground_penetration`` below the mapped ground (the bucket is left out: it digs). When it
+fails the valves go neutral *before* the failure is reported, so the machine has stopped
+by the time the guard terminates the running phase.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees.common import Status
+from pydantic import Field
+
+from earthcut.model.grid import HeightMap
+
+from . import keys
+from .errors import TaskError
+from .leaf import Leaf, LeafConfig, Port
+from .phases import neutral
+from .state import estimated_state
+
+#: parts checked against the ground (the bucket and the crawler are expected to touch it)
+CHECKED_PARTS = ("house", "cab", "boom_lower", "boom_upper", "boom_cylinders", "stick")
+
+
+class WithinWorkspace(Leaf):
+    """SUCCESS while the cylinders are within their strokes and the arm and house clear the mapped ground."""
+
+    condition = True
+    summary = "strokes kept, boom, stick and house above the mapped ground"
+    inputs = {
+        "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate"),
+        "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
+    }
+
+    class Config(LeafConfig):
+        stroke_margin: float = Field(0.02, ge=0, description="tolerated travel beyond a stroke end [m]")
+        ground_penetration: float = Field(0.25, ge=0, description="tolerated depth of a checked part below the "
+                                                                  "mapped ground (map noise, soil on the part) [m]")
+
+    def update(self) -> Status:
+        machine = self.context.require_machine()
+        # strokes on the raw measurement: a filter would smooth a sensor's jump out of its stroke away
+        q = np.asarray(self.context.require_backend().state().q, dtype=float)
+        margin = self.config.stroke_margin
+        below = machine.length_min - margin - q[1:]
+        above = q[1:] - machine.length_max - margin
+        if np.any(below > 0) or np.any(above > 0):
+            i = int(np.argmax(np.maximum(below, above)))
+            name = ("boom", "stick", "bucket")[i]
+            return self._fail(TaskError.OUTSIDE_STROKE,
+                              f"{name} cylinder at {q[1 + i]:.3f} m, stroke {machine.length_min[i]:.3f}.."
+                              f"{machine.length_max[i]:.3f} m")
+        try:
+            estimate: HeightMap | None = self.read("elevation")
+        except KeyError:
+            estimate = None
+        if estimate is not None:
+            state = estimated_state(self)  # the boxes on the filtered state: the swing encoder's noise is degrees
+            depth, part = self._deepest(estimate, np.asarray(state.q, dtype=float), state.base)
+            if depth > self.config.ground_penetration:
+                return self._fail(TaskError.BODY_IN_GROUND, f"{part} {depth:.2f} m below the mapped ground")
+        self.feedback_message = "within strokes, clear of the ground"
+        return Status.SUCCESS
+
+    def _deepest(self, estimate: HeightMap, q: np.ndarray, base) -> tuple[float, str]:
+        """Largest depth of a checked part's corners (and bottom-face centre) below the map, and which part."""
+        boxes = self.context.require_machine().body_boxes(q, base)
+        keep = [i for i, n in enumerate(boxes.names) if n in CHECKED_PARTS]
+        corners = boxes.corners()[keep]  # (B, 8, 3)
+        points = np.concatenate([corners, corners.mean(axis=1, keepdims=True)], axis=1)
+        ground = estimate.at(points[..., :2])
+        depth = np.where(np.isfinite(ground), ground - points[..., 2], -np.inf).max(axis=1)
+        b = int(np.argmax(depth))
+        return float(depth[b]), boxes.names[keep[b]]
+
+    def _fail(self, code: TaskError, text: str) -> Status:
+        neutral(self)
+        self.feedback_message = f"{code.tag()} {text}"
+        return Status.FAILURE

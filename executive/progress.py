@@ -1,0 +1,90 @@
+"""Live progress of a running mission: a status panel on a terminal, one plain line per cycle otherwise.
+
+Shows base location i of n, the cycle and its phase, the soil removed (the planner's
+expected volume of the completed cycles), the share of the ROI within tolerance on
+the map, machine time and the real-time factor. Called by the runner after every tick;
+it only reads (the mission log, the map), never acts.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from typing import Any, TextIO
+
+from earthcut.behaviours.telemetry import MissionLog
+
+#: the map's share within tolerance is recomputed at most this often [s of machine time]
+MAP_CHECK_PERIOD = 5.0
+#: the terminal panel is redrawn at most this often [s of wall time]
+REDRAW_PERIOD = 0.25
+
+
+class Progress:
+    """The runner's ``after_tick`` hook that reports progress."""
+
+    def __init__(self, log: MissionLog, within_fraction: Callable[[], float | None], stream: TextIO | None = None,
+                 live: bool | None = None, wall_clock: Callable[[], float] = time.monotonic):
+        self.log = log
+        self.within_fraction = within_fraction
+        self.stream = stream or sys.stderr
+        self.live = self.stream.isatty() if live is None else live
+        self.wall_clock = wall_clock
+        self._wall_start = wall_clock()
+        self._machine_start: float | None = None
+        self._fraction: float | None = None
+        self._next_map_check = 0.0
+        self._printed_cycles = 0
+        self._last_draw = -1e9
+        self._live: Any = None
+
+    def __call__(self, tick: int, now: float) -> None:
+        if self._machine_start is None:
+            self._machine_start = now
+        if now >= self._next_map_check:
+            self._fraction = self.within_fraction()
+            self._next_map_check = now + MAP_CHECK_PERIOD
+        if self.live:
+            wall = self.wall_clock()
+            if wall - self._last_draw >= REDRAW_PERIOD:
+                self._draw(now)
+                self._last_draw = wall
+        else:
+            self._lines(now)
+
+    def line(self, now: float) -> str:
+        """One line of the figures."""
+        log = self.log
+        cycle = log.current_cycle
+        phase = cycle.phases[-1].phase if cycle and cycle.phases and cycle.status == "running" else (
+            "planning" if cycle and cycle.status == "running" else "-")
+        removed = sum(c.expected_volume for c in log.cycles if c.status == "success")
+        elapsed = now - (self._machine_start or now)
+        wall = max(self.wall_clock() - self._wall_start, 1e-9)
+        within = "-" if self._fraction is None else f"{self._fraction:.0%}"
+        return (f"base {log.base_index + 1}/{log.base_count}  cycle {len(log.cycles)} "
+                f"({cycle.planned_kind or cycle.kind if cycle else '-'})  phase {phase}  "
+                f"removed {removed:.2f} m^3  ROI within tolerance {within}  "
+                f"t {elapsed:.0f} s  x{elapsed / wall:.1f} real time")
+
+    def _lines(self, now: float) -> None:
+        finished = [c for c in self.log.cycles if c.status != "running"]
+        while self._printed_cycles < len(finished):
+            c = finished[self._printed_cycles]
+            self._printed_cycles += 1
+            print(f"cycle {c.index} {c.status}: {c.message[:120]} | {self.line(now)}", file=self.stream, flush=True)
+
+    def _draw(self, now: float) -> None:
+        if self._live is None:
+            from rich.console import Console
+            from rich.live import Live
+
+            self._live = Live(console=Console(file=self.stream), auto_refresh=False, transient=False)
+            self._live.start()
+        self._live.update(self.line(now), refresh=True)
+
+    def close(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None

@@ -1,0 +1,105 @@
+"""No ghost cells beside the crawler: the mapper fed by the simulator on the quick mission's site.
+
+The scans' poses are the *measured* ones (the sim's default ``scan_pose``), whose swing
+carries the encoder's 2 deg noise. The crawler does not swing, so the LiDARs' hits on
+it land up to ~30 cm (3 sigma at its corners) outside its box; with only the 15 cm body
+margin they made ~1 m high cells beside the tracks. The mapper turns the crawler's box
+through the swing's uncertainty (``swing_sigmas``); ``swing_sigmas=0`` is the old
+behaviour, run beside it on the same scans to show the test can fail. Known answer:
+the simulator's true terrain.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from earthcut.backends.base import SiteSetup
+from earthcut.backends.sim.backend import SimBackend
+from earthcut.executive.mission.loader import base_poses
+from earthcut.executive.mission.schema import Mission
+from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.messages import ActuatorCommand
+from earthcut.model.terrain import heights, rasterize
+from earthcut.model.yamlfile import read_yaml, validate
+from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
+
+pytestmark = pytest.mark.slow
+
+QUICK = Path(__file__).resolve().parents[1] / "missions" / "quick.yaml"
+STILL_S, SWING_S = 10.0, 4.0  # arm at rest, then swinging at SWING_RATE
+SWING_RATE = 0.3  # rad/s
+NEAR = 1.5  # m from the crawler's footprint
+
+
+def _site(path: Path) -> tuple[Mission, SiteSetup]:
+    """The mission's site as ``runtime.site_setup`` builds it (from the schema alone: no plugins or tree needed)."""
+    spec = validate(Mission, read_yaml(path))
+    grid = GridSpec.covering(spec.site.area.x, spec.site.area.y, spec.site.cell)
+    d = spec.dump_site
+    return spec, SiteSetup(grid=grid, initial_heights=rasterize(spec.site.ground, grid), start=base_poses(spec)[0],
+                           dump_site=(d.x, d.y, float(heights(spec.site.ground, d.x, d.y)) + d.release_height))
+
+
+@pytest.fixture(scope="module")
+def run(machine):
+    spec, site = _site(QUICK)
+    backend = SimBackend(machine, site, None, seed=1)
+    extent = {"x_range": tuple(spec.site.area.x), "y_range": tuple(spec.site.area.y)}
+    mappers = {"fixed": KalmanGridMapper(machine, KalmanGridMapper.Config(**extent)),
+               "old": KalmanGridMapper(machine, KalmanGridMapper.Config(swing_sigmas=0.0, **extent))}
+    backend.start()
+    try:
+        state = backend.state()
+        start_swing = state.q[0]
+        scans, swept, next_update = [], [state.q], state.time + 0.2
+        while backend.now() < STILL_S + SWING_S:
+            if backend.now() >= STILL_S:
+                backend.command(ActuatorCommand(state.time, np.array([SWING_RATE, 0.0, 0.0, 0.0]), hold=0.5))
+            backend.advance(0.1)
+            state = backend.state()
+            swept.append(state.q)
+            scans.extend(backend.lidar_scans())
+            if state.time >= next_update - 1e-9:
+                for mapper in mappers.values():
+                    mapper.update(scans, swept_q=np.array(swept), time=state.time, base=state.base)
+                scans, swept, next_update = [], [state.q], next_update + 0.2
+        truth = backend.ground_truth()
+        boxes = machine.body_boxes(state.q, state.base)
+    finally:
+        backend.stop()
+    assert state.q[0] - start_swing > 0.5 * SWING_RATE * SWING_S  # the arm really swung (rad)
+    crawler = boxes.names.index("crawler")
+    grid = mappers["fixed"].grid
+    xs, ys = grid.centres()
+    local = (np.stack([xs, ys, np.zeros_like(xs)], axis=-1) - boxes.centres[crawler]) @ boxes.rotations[crawler]
+    outside = np.maximum(np.abs(local[..., :2]) - boxes.half_extents[crawler, :2], 0.0)
+    distance = np.hypot(outside[..., 0], outside[..., 1])  # 0 on the footprint
+    near = (distance > 0.0) & (distance <= NEAR)
+    true_heights = HeightMap(truth.grid, truth.heights).at(np.stack([xs, ys], axis=-1))
+    return mappers, near, true_heights
+
+
+def _errors(mapper: KalmanGridMapper, near: np.ndarray, true_heights: np.ndarray) -> np.ndarray:
+    estimate = mapper.estimate()
+    seen = near & estimate.known()
+    return np.abs(estimate.heights - true_heights)[seen]
+
+
+def test_cells_beside_the_crawler_match_the_true_terrain(run):
+    mappers, near, true_heights = run
+    error = _errors(mappers["fixed"], near, true_heights)
+    assert error.size > 1200  # of 3148 cells within 1.5 m (the crawler and the house hide the rest)
+    # measured (seed 1): 1519 cells seen, median 0.4 cm, p99 3.2 cm, max 7.1 cm (cells hit by a few points);
+    # swing_sigmas=0: 1645 seen (ground in the turned box's reach is no longer fused), max 1.05 m
+    assert np.median(error) < 0.01
+    assert np.percentile(error, 99) < 0.05
+    assert error.max() < 0.10  # no ghost: the crawler's top is 1.05 m up
+
+
+def test_without_the_swing_uncertainty_the_crawler_leaves_ghosts(run):
+    mappers, near, true_heights = run
+    error = _errors(mappers["old"], near, true_heights)
+    assert error.max() > 0.5  # the crawler's hits, ~1 m high cells beside the tracks

@@ -1,0 +1,83 @@
+"""End to end: `earthcut run missions/quick.yaml` in simulation with the real plugins, judged on the sim's truth.
+
+Slow (minutes): the whole mission, then two short runs for determinism and one with the
+unconstrained MPC. The checks use what the simulator says (its true terrain, the
+pressures it measured) and recompute the report's figures from grids.npz.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from earthcut.executive import evaluation
+from earthcut.executive.grids import read_grids
+from earthcut.executive.run import run_mission
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+WALL_FIELDS = {"wall_time_s", "started_at", "timing", "behaviours", "duration", "files"}
+
+pytestmark = pytest.mark.slow
+
+
+def _run(tmp_path: Path, name: str, replace: dict[str, str] | None = None, seed: int = 0) -> dict:
+    text = (MISSIONS / "quick.yaml").read_text()
+    for old, new in (replace or {}).items():
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    out = tmp_path / name
+    run_mission(path, out=out, seed=seed, handle_signals=False, progress_display=False)
+    report = json.loads((out / "report.json").read_text())
+    report["_out"] = str(out)
+    return report
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    return _run(tmp_path_factory.mktemp("quick"), "quick")
+
+
+def test_quick_mission_succeeds_within_tolerance_on_the_true_terrain(quick):
+    assert quick["status"] == "success", (quick["reason"], quick["stopped_at"])
+    final = quick["final_error"]
+    assert final["source"] == "true_terrain"
+    assert final["mean_abs_m"] <= 0.10
+    assert quick["cycles"]["completed"] >= 1
+    assert quick["limits"]["max_power_ratio"] <= 1.01 and quick["limits"]["max_flow_ratio"] <= 1.01
+
+
+def test_grids_agree_with_the_report(quick):
+    grids = read_grids(Path(quick["_out"]) / "grids.npz")
+    recomputed = evaluation.final_error(grids["true_terrain"], grids["target"], grids["roi_mask"], 0.10,
+                                        "true_terrain")
+    assert recomputed == quick["final_error"]
+    assert grids["roi_mask"].sum() == quick["final_error"]["cells"]
+    # the ground really changed where the mission dug: less soil above the target than at the start
+    mask = grids["roi_mask"]
+    before = np.clip(grids["initial"] - grids["target"], 0, None)[mask].sum()
+    after = np.clip(grids["true_terrain"] - grids["target"], 0, None)[mask].sum()
+    assert after < 0.5 * before
+
+
+def test_same_seed_same_report(tmp_path):
+    short = {"max_duration_s: 900": "max_duration_s: 60"}
+    first, second = _run(tmp_path, "a", short), _run(tmp_path, "b", short)
+    for report in (first, second):
+        for name in WALL_FIELDS | {"_out", "mission_file", "error"}:
+            report.pop(name, None)
+        for cycle in report["cycles"]["list"]:
+            cycle.pop("plan_ms")
+            for phase in cycle["phases"]:
+                phase.pop("max_mpc_ms")
+    assert first == second
+
+
+def test_unconstrained_mpc_demands_more_than_the_pump_gives(tmp_path):
+    report = _run(tmp_path, "unconstrained", {"mpc: osqp": "mpc: unconstrained",
+                                              "max_duration_s: 900": "max_duration_s: 60"})
+    assert report["limits"]["max_flow_ratio"] > 1.0 or report["limits"]["max_power_ratio"] > 1.0

@@ -1,0 +1,91 @@
+"""The default task tree driven through its branches against a scripted world (tests/task_world.py).
+
+The tree is the one `earthcut run` builds for missions/quick.yaml; only the plugins and the
+backend are scripted, so the leaves (PlanCycle, the five phases, the map checks, the
+guard) run as they do in a mission.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import py_trees
+import pytest
+
+from earthcut.behaviours.context import MissionContext
+from earthcut.executive.mission import load_mission
+from earthcut.executive.mission.runtime import seed_blackboard
+from earthcut.executive.runner import RunSettings, run_tree
+from earthcut.executive.tree import build_tree
+from earthcut.model.grid import GridSpec
+from task_world import KinematicBackend, ScriptedMapper, ScriptedPlanner, SoilLevel, TrackingMpc
+
+
+@pytest.fixture(scope="module")
+def mission():
+    return load_mission("missions/quick.yaml")
+
+
+def run(mission, world: SoilLevel, mpc_fail_in: str | None = None, stroke_breach_at: float | None = None,
+        max_duration: float = 400.0):
+    py_trees.blackboard.Blackboard.clear()
+    machine = mission.machine
+    backend = KinematicBackend(machine, world, machine.mid_stroke(), stroke_breach_at)
+    planner = ScriptedPlanner(machine, world, backend)
+    plugins = {"mapping": ScriptedMapper(machine, world, GridSpec((-6.0, -7.0), 0.5, (28, 36))),
+               "planning": planner, "mpc": TrackingMpc(machine, mpc_fail_in)}
+    context = MissionContext(machine=machine)
+    built = build_tree(mission.tree, context)
+    context.bind(backend, plugins)
+    outcome = run_tree(built.root, backend, RunSettings(10.0, max_duration), handle_signals=False,
+                       before_first_tick=lambda: seed_blackboard(mission))
+    return outcome, context.log, planner, backend
+
+
+def test_normal_digging_then_tip_grading_then_back_after_a_landslip(mission):
+    # 0.8 m of soil: two normal cycles (0.3 each) leave 0.2 m, under the 0.3 m threshold -> tip grading
+    # (0.12) leaves 0.08; a landslip after that third cut puts 0.4 m back (0.48) -> normal digging again
+    # (0.18), then tip grading (0.06, within the 0.1 m tolerance: done).
+    world = SoilLevel(excess=0.8, landslip_after_cycle=3, landslip=0.4)
+    outcome, log, planner, _ = run(mission, world)
+    assert outcome.status == "success", outcome.reason
+    assert planner.kinds == ["normal_digging", "normal_digging", "tip_grading", "normal_digging", "tip_grading"]
+    assert world.excess <= mission.spec.tolerances.final
+    assert [c.status for c in log.cycles] == ["success"] * 5
+    assert all([p.phase for p in c.phases] == ["approach", "cut", "lift", "convey", "dump"] for c in log.cycles)
+    # every tick of a phase sent a command that was recorded against its reference
+    assert len(log.samples) == sum(p.ticks for c in log.cycles for p in c.phases)
+
+
+def test_nothing_to_dig_when_the_share_is_already_within_tolerance(mission):
+    world = SoilLevel(excess=0.02)
+    outcome, log, planner, _ = run(mission, world)
+    assert outcome.status == "success"
+    assert planner.kinds == [] and log.cycles == []
+
+
+def test_a_failed_phase_sends_neutral_and_the_cycle_is_retried(mission):
+    world = SoilLevel(excess=0.25)  # within the grading threshold: tip grading, whose lift fails every time
+    outcome, log, planner, backend = run(mission, world, mpc_fail_in="lift", max_duration=200.0)
+    assert outcome.status == "failure"
+    failed = [p for c in log.cycles for p in c.phases if p.status == "failure"]
+    assert failed and all(p.phase == "lift" and p.code == 703 for p in failed)
+    # the tree tried again after each failure, up to the mission's max_dig_cycles; tip grading first,
+    # then (the TipGrade branch having failed) normal digging in the same cycle
+    assert len(log.cycles) == 2 * mission.spec.executive.max_dig_cycles
+    # the last command of the tick the lift failed in (after the cut's) is neutral
+    lift_end = failed[0].end
+    at_failure = [c for c in backend.commands if abs(c.time - lift_end) < 1e-9]
+    assert np.all(at_failure[-1].velocities == 0.0)
+
+
+def test_the_guard_stops_the_machine_mid_phase(mission):
+    world = SoilLevel(excess=0.8)
+    outcome, log, planner, backend = run(mission, world, stroke_breach_at=6.0)
+    assert outcome.status == "failure"
+    stopped = [p for c in log.cycles for p in c.phases if p.status == "stopped"]
+    assert len(stopped) == 1 and stopped[0].start < 6.0 <= stopped[0].end + 0.1
+    # the valves went neutral in the tick the guard failed, before anything else was commanded
+    last = backend.commands[-1]
+    assert np.all(last.velocities == 0.0) and last.time == pytest.approx(stopped[0].end)
+    failed_guard = [t for t in outcome.history if t.node.endswith("WithinWorkspace?") and t.new == "FAILURE"]
+    assert failed_guard and "710" in failed_guard[0].feedback
