@@ -118,7 +118,7 @@ def valve_openings(times: FloatArray, commands: FloatArray, time_constant: float
         dt = float(times[k + 1] - times[k]) if k + 1 < len(times) else hold
         if k > 0 and times[k] - times[k - 1] > hold + 1e-9:
             spool = np.zeros_like(spool)
-        tick = min(dt, hold)
+        tick = max(min(dt, hold), 1e-6)
         decay = np.exp(-tick / time_constant)
         out[k] = commands[k] + (spool - commands[k]) * (time_constant / tick) * (1.0 - decay)
         spool = commands[k] + (spool - commands[k]) * decay
@@ -132,6 +132,9 @@ def limits(log: MissionLog, machine: Machine) -> tuple[dict[str, Any], dict[str,
     tick's mean, at the pressures measured that tick.
     """
     samples = log.sample_arrays()
+    # a tick in which one phase ended and the next began sent two commands: the later one is in force
+    last = np.append(np.diff(samples["time"]) > 1e-9, True) if len(samples["time"]) else np.zeros(0, bool)
+    samples = {name: values[last] for name, values in samples.items()}
     hyd = machine.hydraulics
     openings = valve_openings(samples["time"], samples["command"], hyd.time_constant, 0.1)
     flow, power, velocity = evaluation.demand_ratios(hyd, openings, samples["pressures"])

@@ -37,3 +37,17 @@ def test_dump_accuracy_is_the_centroid_of_the_raised_ground():
     result = dump_accuracy(grid, initial, final, (5.25, 5.25))
     assert result["offset_m"] == pytest.approx(1.0)
     assert result["volume_m3"] == pytest.approx(0.4 * 0.25)
+
+
+def test_limits_take_the_later_of_two_commands_in_one_tick():
+    from earthcut.behaviours.telemetry import MissionLog
+    from earthcut.executive.mission_report import limits
+    from earthcut.model.machine import load_machine
+
+    machine = load_machine()
+    log = MissionLog()
+    still, fast = np.zeros(4), machine.hydraulics.velocity_max * np.array([0.0, 1.0, 0.0, 0.0])
+    for t, command in ((0.0, still), (0.1, fast), (0.1, still), (0.2, still)):  # a phase ends at 0.1 s
+        log.sample(t, "cut", command, np.full((4, 2), 100e5), np.zeros(4))
+    summary, series = limits(log, machine)
+    assert summary["samples"] == 3 and np.all(series["flow"] == 0.0)
