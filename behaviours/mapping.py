@@ -150,6 +150,15 @@ class _MapCondition(Leaf):
         except KeyError:
             return None
 
+    def _parameter_or_mission(self, value: float | None, field: str) -> float:
+        """A leaf parameter, or where the tree leaves it out the mission's ``tolerances.<field>``."""
+        if value is not None:
+            return float(value)
+        tolerances = self._mission_tolerances()
+        if tolerances is None:
+            raise LookupError(f"no {field}: neither a parameter nor the mission's tolerances")
+        return float(getattr(tolerances, field))
+
     def _min_fraction(self) -> float:
         if self.config.min_fraction is not None:
             return self.config.min_fraction
@@ -194,12 +203,7 @@ class WithinTolerance(_MapCondition):
                                                                 "mission's tolerances.final")
 
     def _limits(self) -> tuple[float, float]:
-        tolerance = self.config.tolerance
-        if tolerance is None:
-            tolerances = self._mission_tolerances()
-            if tolerances is None:
-                raise LookupError("no tolerance: neither a parameter nor the mission's tolerances")
-            tolerance = float(tolerances.final)
+        tolerance = self._parameter_or_mission(self.config.tolerance, "final")
         return tolerance, tolerance
 
 
@@ -217,10 +221,4 @@ class WithinTipGradingThreshold(_MapCondition):
                                                                 "tolerances.tip_grading_threshold")
 
     def _limits(self) -> tuple[float, float]:
-        threshold = self.config.threshold
-        if threshold is None:
-            tolerances = self._mission_tolerances()
-            if tolerances is None:
-                raise LookupError("no threshold: neither a parameter nor the mission's tolerances")
-            threshold = float(tolerances.tip_grading_threshold)
-        return UNBOUNDED, threshold
+        return UNBOUNDED, self._parameter_or_mission(self.config.threshold, "tip_grading_threshold")

@@ -121,7 +121,6 @@ class PlanCycle(Leaf):
 
     def initialise(self) -> None:
         self._future: Future[PlanAnswer] | None = None
-        self._cycle = None
         self._started = self.context.now()
         kind = _KINDS[self.config.profile]
         log = self.context.log

@@ -28,16 +28,13 @@ import numpy as np
 
 from pathlib import Path
 
-from earthcut.backends.base import SiteSetup
 from earthcut.backends.sim.backend import SimBackend
 from earthcut.bench import timed
-from earthcut.executive.mission.loader import base_poses, roi_polygon
-from earthcut.executive.mission.schema import Mission
+from earthcut.executive.mission import load_mission
+from earthcut.executive.mission.runtime import site_setup
 from earthcut.model import load_machine
-from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.grid import HeightMap
 from earthcut.model.messages import LidarScan
-from earthcut.model.terrain import heights, rasterize
-from earthcut.model.yamlfile import read_yaml, validate
 from earthcut.plugins.mapping import queries, synthetic
 from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
 
@@ -58,20 +55,11 @@ def _digging_pose(machine) -> np.ndarray:
     return machine.kinematics.ik_one(7.5, 0.8, np.radians(-60.0), swing=np.radians(10.0))
 
 
-def mission_site(path: Path) -> tuple[Mission, SiteSetup]:
-    """A mission's site as ``executive.mission.runtime.site_setup`` builds it, from the schema alone."""
-    spec = validate(Mission, read_yaml(path))
-    grid = GridSpec.covering(spec.site.area.x, spec.site.area.y, spec.site.cell)
-    d = spec.dump_site
-    return spec, SiteSetup(grid=grid, initial_heights=rasterize(spec.site.ground, grid), start=base_poses(spec)[0],
-                           dump_site=(d.x, d.y, float(heights(spec.site.ground, d.x, d.y)) + d.release_height))
-
-
 def untouched_errors(machine, path: Path, seconds: float = UNTOUCHED_S, seed: int = 0) -> dict[str, float]:
     """The map's error over the mission's ROI after ``seconds`` of scans of the untouched site, arm at rest."""
-    spec, site = mission_site(path)
-    backend = SimBackend(machine, site, None, seed=seed)
-    mapper = KalmanGridMapper(machine, KalmanGridMapper.Config(x_range=spec.site.area.x, y_range=spec.site.area.y))
+    mission = load_mission(path)
+    backend = SimBackend(machine, site_setup(mission), None, seed=seed)
+    mapper = KalmanGridMapper(machine, mission.plugins["mapping"].config)  # the site's extent, filled by the loader
     backend.start()
     try:
         state = backend.state()
@@ -90,7 +78,7 @@ def untouched_errors(machine, path: Path, seconds: float = UNTOUCHED_S, seed: in
     estimate = mapper.estimate()
     xs, ys = estimate.grid.centres()
     true_heights = HeightMap(truth.grid, truth.heights).at(np.stack([xs, ys], axis=-1))
-    roi = queries.roi_mask(estimate.grid, roi_polygon(spec))
+    roi = queries.roi_mask(estimate.grid, mission.roi_polygon())
     seen = roi & estimate.known()
     error = (estimate.heights - true_heights)[seen]
     size = max(error.size, 1)

@@ -30,6 +30,7 @@ from earthcut.model.terrain import rasterize
 
 from . import evaluation, grids, plots
 from .mission import LoadedMission
+from .mission.runtime import site_grid
 
 FloatArray = NDArray[np.float64]
 
@@ -57,12 +58,6 @@ class TruthRecorder:
         return np.array(self.times), np.stack(self.q)
 
 
-def report_grid(mission: LoadedMission) -> GridSpec:
-    """The grid every array of the report is on: the mission's site grid."""
-    site = mission.spec.site
-    return GridSpec.covering(site.area.x, site.area.y, site.cell)
-
-
 def _on_grid(grid: GridSpec, source: GridSpec, heights: FloatArray) -> FloatArray:
     if source == grid:
         return np.array(heights, dtype=float)
@@ -70,7 +65,7 @@ def _on_grid(grid: GridSpec, source: GridSpec, heights: FloatArray) -> FloatArra
     return source.sample(heights, np.stack([xs, ys], axis=-1))
 
 
-def tracking(log: MissionLog, truth: TruthRecorder, machine: Machine, base_of: list[Any]) -> dict[str, Any]:
+def tracking(log: MissionLog, truth: TruthRecorder, machine: Machine) -> dict[str, Any]:
     """Tip error of the true state against each phase's reference at the same ticks (metres, RMS).
 
     ``task.cut_rmse_m`` is over all cut ticks, ``phase_rmse_max_m`` the worst phase of any
@@ -164,7 +159,7 @@ def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMa
     """Every section of the report that comes from the mission's work, plus ``grids.npz`` and the plots."""
     spec = mission.spec
     machine = mission.machine
-    grid = report_grid(mission)
+    grid = site_grid(mission)  # every array of the report is on the site's grid
     roi = mission.roi_polygon()
     mask = evaluation.roi_mask(grid, roi)
     target = rasterize(spec.target, grid)
@@ -194,7 +189,7 @@ def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMa
         "map_final_error": map_error,
         "limits": limit_summary,
         "cycles": cycle_summary(log),
-        "tracking": tracking(log, truth, machine, mission.base_poses()),
+        "tracking": tracking(log, truth, machine),
         "dump": (dump_accuracy(grid, initial, true_terrain, (dump[0], dump[1]))
                  if true_terrain is not None else None),
         "base_locations": base_summary(mission, backend, log),

@@ -16,14 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from earthcut.backends.base import SiteSetup
 from earthcut.backends.sim.backend import SimBackend
-from earthcut.executive.mission.loader import base_poses
-from earthcut.executive.mission.schema import Mission
-from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.executive.mission import load_mission
+from earthcut.executive.mission.runtime import site_setup
+from earthcut.model.grid import HeightMap
 from earthcut.model.messages import ActuatorCommand
-from earthcut.model.terrain import heights, rasterize
-from earthcut.model.yamlfile import read_yaml, validate
 from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
 
 pytestmark = pytest.mark.slow
@@ -34,22 +31,13 @@ SWING_RATE = 0.3  # rad/s
 NEAR = 1.5  # m from the crawler's footprint
 
 
-def _site(path: Path) -> tuple[Mission, SiteSetup]:
-    """The mission's site as ``runtime.site_setup`` builds it (from the schema alone: no plugins or tree needed)."""
-    spec = validate(Mission, read_yaml(path))
-    grid = GridSpec.covering(spec.site.area.x, spec.site.area.y, spec.site.cell)
-    d = spec.dump_site
-    return spec, SiteSetup(grid=grid, initial_heights=rasterize(spec.site.ground, grid), start=base_poses(spec)[0],
-                           dump_site=(d.x, d.y, float(heights(spec.site.ground, d.x, d.y)) + d.release_height))
-
-
 @pytest.fixture(scope="module")
 def run(machine):
-    spec, site = _site(QUICK)
-    backend = SimBackend(machine, site, None, seed=1)
-    extent = {"x_range": tuple(spec.site.area.x), "y_range": tuple(spec.site.area.y)}
-    mappers = {"fixed": KalmanGridMapper(machine, KalmanGridMapper.Config(**extent)),
-               "old": KalmanGridMapper(machine, KalmanGridMapper.Config(swing_sigmas=0.0, **extent))}
+    mission = load_mission(QUICK)
+    backend = SimBackend(machine, site_setup(mission), None, seed=1)
+    config = mission.plugins["mapping"].config  # the site's extent, filled by the loader
+    mappers = {"fixed": KalmanGridMapper(machine, config),
+               "old": KalmanGridMapper(machine, config.model_copy(update={"swing_sigmas": 0.0}))}
     backend.start()
     try:
         state = backend.state()

@@ -18,11 +18,16 @@ from .polygon import grid_inside
 from .schema import Calibration
 
 
+def site_grid(mission: LoadedMission) -> GridSpec:
+    """The grid of the mission's site (its area at its cell size): the backend's ground and the report's arrays."""
+    site = mission.spec.site
+    return GridSpec.covering(site.area.x, site.area.y, site.cell)
+
+
 def site_setup(mission: LoadedMission) -> SiteSetup:
     """The ground the backend starts with, the start pose (first base location) and the dump point."""
-    site = mission.spec.site
-    grid = GridSpec.covering(site.area.x, site.area.y, site.cell)
-    return SiteSetup(grid=grid, initial_heights=rasterize(site.ground, grid), start=mission.base_poses()[0],
+    grid = site_grid(mission)
+    return SiteSetup(grid=grid, initial_heights=rasterize(mission.spec.site.ground, grid), start=mission.base_poses()[0],
                      dump_site=mission.dump_point())
 
 

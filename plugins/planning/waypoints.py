@@ -200,16 +200,3 @@ def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: 
         best = hits[np.lexsort((hits, ~empties[hits], rank[hits]))[0]]
         return carry[best], dump[best]
     return None
-    dump = carry.copy()
-    dump[:, 3] = arm.machine.length_min[2] + 0.02  # bucket cylinder retracted: bucket opened
-    held, opened = arm.pose_of(carry), arm.pose_of(dump)
-    # candidates that clear the ground holding the soil and, opened, let go and still clear it; the first
-    # that empties the bucket (opening tilted past EMPTY_TILT) if any, else the first that lets go
-    index = field.swing_index(carry[:, 0])
-    good = (field.clearance(index, held) >= margin) & arm.holds(held.bucket_angle, HOLD_MARGIN)
-    good &= ~arm.holds(opened.bucket_angle, 0.0) & (field.clearance(index, opened) >= margin)
-    empties = good & (arm.opening_up(opened.bucket_angle) <= np.cos(EMPTY_TILT))
-    hits = np.flatnonzero(empties) if empties.any() else np.flatnonzero(good)
-    if hits.size:
-        return carry[hits[0]], dump[hits[0]]
-    return None
