@@ -171,6 +171,7 @@ def check_plan(machine, case: Case, plan) -> Report:
     rep = Report()
     base, kin = case.base, machine.kinematics
     v_ref = machine.hydraulics.reference_velocity
+    spec = machine.spec
     width = machine.spec.bucket.width
     lo, hi = machine.spec.bucket.cutting_angle
     # continuity and time allocation
@@ -190,7 +191,16 @@ def check_plan(machine, case: Case, plan) -> Report:
         for j, what in enumerate(("reference velocity", "pump flow", "hydraulic power")):
             if np.any(load[:, j] > 1 + 1e-6):
                 rep.add("time", f"{traj.label}: {what} exceeded")
-        moving = dt > 1.5e-3
+        # from rest and back to rest within the accelerations (swing: the file's limit; a cylinder: full speed in
+        # three valve time constants), each end segment's speed no more than that acceleration for its duration
+        accel = np.concatenate([[np.radians(spec.swing.max_acceleration)],
+                                hyd.velocity_max[1:] / (3.0 * hyd.time_constant)])
+        if len(dt) and (np.any(speed[0] > accel * dt[0] * (1 + 1e-6)) or np.any(speed[-1] > accel * dt[-1] * (1 + 1e-6))):
+            rep.add("time", f"{traj.label}: starts or stops faster than the actuators can accelerate")
+        # between the ramps every segment is at one of the three limits
+        ramp = float(np.max(speed.max(axis=0) / accel)) if len(dt) else 0.0
+        middle = (traj.t[:-1] >= ramp - 1e-6) & (traj.t[1:] <= traj.t[-1] - ramp + 1e-6)
+        moving = (dt > 1.5e-3) & middle
         if np.any(np.max(load, axis=1)[moving] < 1 - 1e-6):
             rep.add("time", f"{traj.label}: a segment is slower than it needs to be")
         if not np.all(kin.within_strokes(traj.q, -1e-9)):

@@ -150,13 +150,20 @@ def test_quick_mission_cycles_stay_in_the_roi(machine, planner):
 # ---------------------------------------------------------------------- 3. the dump pose, in the simulator
 
 
-@pytest.mark.parametrize("dump", [(2.0, -5.0), (-3.0, 5.0)])
-def test_dumped_soil_lands_on_the_dump_site(machine, planner, dump):
+PART_LOAD_XFAIL = pytest.mark.xfail(
+    reason="a part load pours only once the bucket tilts past ~125 deg; no carry pose within 0.25 m of the planned "
+           "release tilts the opened bucket that far, so the one chosen lands ~0.6 m beyond the site", strict=True)
+
+
+@pytest.mark.parametrize("dump, mound_height", [((2.0, -5.0), 0.6), ((-3.0, 5.0), 0.6),
+                                                pytest.param((2.0, -5.0), 0.25, marks=PART_LOAD_XFAIL)])
+def test_dumped_soil_lands_on_the_dump_site(machine, planner, dump, mound_height):
     """The planned convey and dump phases executed on the simulator (the arm put at each 50 ms sample): the
-    soil the full bucket lets go lands with its centroid within 0.5 m of the dump site, and none stays in."""
+    soil the bucket lets go — the load the plan expects, a full one or a part load that pours only late in
+    the opening — lands with its centroid within 0.5 m of the dump site, and none stays in."""
     site = scenarios.flat_site(x_range=(-8.0, 12.0), y_range=(-9.0, 9.0), cell=0.1, dump_site=(*dump, 0.0))
     xs, ys = site.grid.centres()
-    mound = site.initial_heights + np.clip(0.6 - 0.3 * np.hypot(xs - 7.5, ys), 0.0, None)
+    mound = site.initial_heights + np.clip(mound_height - 0.3 * np.hypot(xs - 7.5, ys), 0.0, None)
     site = SiteSetup(grid=site.grid, initial_heights=mound, start=site.start, dump_site=site.dump_site)
     plan = planner.plan_cycle(HeightMap(site.grid, mound), PlaneTerrain(kind="plane", height=0.0), BasePose(), 0.0,
                               start_pose(machine, dump), dump)
@@ -165,7 +172,8 @@ def test_dumped_soil_lands_on_the_dump_site(machine, planner, dump):
     sim.start()
     convey, opening = plan.phase("convey"), plan.phase("dump")
     sim.place_arm(convey.q[0])
-    sim.soil.bucket = sim.soil.capacity
+    load = min(plan.expected_volume, sim.soil.capacity)
+    sim.soil.bucket = load
     before = sim.ground_truth().heights.copy()
     dt = 0.05
     for traj in (convey, opening):
@@ -179,7 +187,7 @@ def test_dumped_soil_lands_on_the_dump_site(machine, planner, dump):
     assert sim.soil.bucket < 0.02 * sim.soil.capacity and sim.soil.air_volume() == 0.0
     gx, gy = sim.terrain.grid.centres()
     gain = np.clip(sim.ground_truth().heights - before, 0.0, None)
-    assert gain.sum() * sim.terrain.grid.cell**2 == pytest.approx(sim.soil.capacity, rel=0.02)
+    assert gain.sum() * sim.terrain.grid.cell**2 == pytest.approx(load, rel=0.02)
     centroid = np.array([(gx * gain).sum(), (gy * gain).sum()]) / gain.sum()
     assert np.hypot(*(centroid - np.array(dump))) < 0.5, centroid
 

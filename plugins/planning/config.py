@@ -115,6 +115,11 @@ class PlannerConfig(PluginConfig):
     phase_pressure: tuple[float, float, float, float, float] = Field(
         (100.0, 250.0, 200.0, 160.0, 100.0), description="nominal supply pressure of phases 1-5 (approach, cut, "
                                                          "lift, convey, dump) for the power limit [bar]")
+    swell: float = Field(1.25, ge=1.0, le=2.0, description="loose over bank volume of the soil (loam 1.25): a cut "
+                                                         "of V bank m^3 fills V * swell of the bucket's capacity, "
+                                                         "which decides where it pours out when dumped")
+    acceleration_ramps: bool = Field(True, description="start and end every phase with a speed ramp the "
+                                                       "actuators can follow (swing acceleration limit, valve lag)")
 
     @model_validator(mode="after")
     def _ordered(self) -> "PlannerConfig":

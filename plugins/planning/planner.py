@@ -47,7 +47,7 @@ from .normal_digging import ProfileAttempt, attack_poses, make_search, plan_norm
 from .profile_selection import lowered, select_profile
 from .results import PHASES, CyclePlan, DiggingProfile, Outcome, PhasePath, ProfileKind, Selection
 from .swept_volume import apply_cut
-from .time_allocation import PumpLimits, allocate
+from .time_allocation import PumpLimits, allocate, with_ramps
 from .tip_grading import UNREACHABLE_REST, plan_tip_grading
 from .waypoints import dump_poses, hover_pose, lift_pose, transit_pose
 
@@ -69,6 +69,11 @@ class ExcavationPlanner(PlanningPlugin):
         self.astar = LatticeAStar(self.arm, c.astar_step, time_weight=c.time_weight, funnel_rate=c.funnel_rate,
                                   spill_margin=c.spill_margin, shortcut=c.shortcut)
         self.r_near = c.r_min if c.r_min is not None else machine.spec.undercarriage.length / 2.0 + 1.0
+        # what the actuators can change their speed by: the swing's acceleration limit (deg/s^2 in the file);
+        # a cylinder reaches full speed in about three of its valve's time constants
+        hyd = machine.hydraulics
+        self.acceleration = np.concatenate([[np.radians(machine.spec.swing.max_acceleration)],
+                                            hyd.velocity_max[1:] / (3.0 * hyd.time_constant)])
 
     # ------------------------------------------------------------------ building blocks
 
@@ -187,10 +192,15 @@ class ExcavationPlanner(PlanningPlugin):
 
     def allocate(self, q: ArrayLike, phase: int, label: str = "") -> Trajectory:
         """Time allocation of phase ``phase`` (0-4) through knots ``q``: reference velocities, ``pump_margin``
-        of the pump flow and of the hydraulic power at the phase's nominal pressure."""
+        of the pump flow and of the hydraulic power at the phase's nominal pressure, with speed ramps from and to
+        rest within the actuators' accelerations (:func:`.time_allocation.with_ramps`)."""
         hydraulics, c = self.machine.hydraulics, self.config
         pump = PumpLimits(hydraulics, c.phase_pressure[phase] * BAR, c.pump_margin)
-        return allocate(q, hydraulics.reference_velocity, label, pump=pump)
+        trajectory = allocate(q, hydraulics.reference_velocity, label, pump=pump)
+        if not c.acceleration_ramps:
+            return trajectory
+        # the cut's knots are dense (the DFS lattice) and indexed by its grading slice: retimed, none added
+        return with_ramps(trajectory, self.acceleration, add_knots=PHASES[phase] != "cut")
 
     def plan_phases(self, current: HeightMap, known: FloatArray, plane: ExcavationPlane, profile: DiggingProfile,
                     base: BasePose, start_q: FloatArray, dump_site: Sequence[float],
@@ -237,7 +247,8 @@ class ExcavationPlanner(PlanningPlugin):
         q = np.concatenate([legs[0].q] + [leg.q[1:] for leg in legs[1:]])
         paths.append(PhasePath("approach", q, sum(leg.expansions for leg in legs), sum(leg.flow for leg in legs)))
         after = before.with_heights(cut)  # the columns the cut does not reach are the same as before
-        goals = dump_poses(self.arm, after, base, dump_site, c.dump_clearance, c.clearance)
+        goals = dump_poses(self.arm, after, base, dump_site, c.dump_clearance, c.clearance,
+                           fill=profile.volume * c.swell / self.machine.bucket_capacity)
         if goals is None:
             return CyclePlan(Outcome.DUMP_UNREACHABLE, f"no carry and dump pose over the dump site "
                                                        f"{tuple(round(float(v), 2) for v in dump_site)}",

@@ -13,6 +13,15 @@ motion and fixed pressures, so the segment's flow and power limits are times as 
 
 ``dt = max(dt_v, dt_q, dt_p)``. Between knots the reference is linear in configuration
 space, so its velocity is constant per segment and one of the three limits is met exactly.
+
+A phase starts and ends at rest, and the machine cannot jump to full speed: the swing's
+acceleration is limited (30 deg/s^2 on a 30-t machine, a second to reach full swing
+speed) and the valves lag. :func:`with_ramps` therefore warps the allocated time so the
+path speed rises linearly from rest over ``T_r`` at the start and falls back to rest over
+``T_r`` at the end (a trapezoidal speed profile along the path; a triangle for a path too
+short to reach full speed), ``T_r`` being the time the slowest actuator needs to reach its
+peak velocity of the phase. Without it the true tip lags up to a metre behind a swinging
+reference mid-phase.
 """
 
 from __future__ import annotations
@@ -62,3 +71,42 @@ def allocate(q: ArrayLike, reference_velocity: ArrayLike, label: str = "", min_d
         dt = np.maximum(dt, pump.segment_times(dq))
     dt = np.maximum(dt, min_dt)
     return Trajectory(np.concatenate([[0.0], np.cumsum(dt)]), q, label)
+
+
+#: knots added in each ramp (evenly spaced in time) so the piecewise-linear reference follows the ramp
+RAMP_KNOTS = 8
+
+
+def ramp_time(trajectory: Trajectory, acceleration: ArrayLike) -> float:
+    """Time ``T_r`` [s] for the slowest actuator to reach its peak velocity of ``trajectory`` at ``acceleration``."""
+    if len(trajectory.t) < 2:
+        return 0.0
+    velocity = np.abs(np.diff(trajectory.q, axis=0)) / np.diff(trajectory.t)[:, None]
+    return float(np.max(velocity.max(axis=0) / np.asarray(acceleration, dtype=float)))
+
+
+def with_ramps(trajectory: Trajectory, acceleration: ArrayLike, add_knots: bool = True) -> Trajectory:
+    """``trajectory`` retimed with a linear speed ramp from and to rest (see the module docstring).
+
+    The path is unchanged; nominal time ``s`` (the allocation's) maps to real time ``t(s)``:
+    ``sqrt(2 T_r s)`` over the first ``T_r / 2`` of ``s``, ``s + T_r / 2`` in the middle and the
+    mirror image at the end, so the duration grows by ``T_r`` (for ``S >= T_r``; a shorter path
+    takes ``2 sqrt(S T_r)``). Speed never exceeds the allocation's, so no limit it kept is lost.
+    With ``add_knots`` knots are added inside the ramps (needed where the path has long
+    segments); without, only the existing knots are retimed, so knot indices keep their
+    meaning (the cut's grading slice) — enough where the knots are dense.
+    """
+    ramp = ramp_time(trajectory, acceleration)
+    total = trajectory.duration
+    if ramp <= 0.0 or total <= 0.0:
+        return trajectory
+    half = min(0.5 * ramp, 0.5 * total)  # nominal time spent in each ramp
+    u = (np.arange(1, RAMP_KNOTS + 1) / RAMP_KNOTS) ** 2  # evenly spaced in real time, to the ramp's end
+    extra = np.concatenate([half * u, total - half * u]) if add_knots else np.zeros(0)
+    s = np.unique(np.concatenate([trajectory.t, extra]))
+    q = trajectory.sample(s)
+    t = np.where(s <= half, np.sqrt(2.0 * ramp * s), s + 0.5 * ramp)
+    end = (total + ramp) if total >= ramp else 2.0 * np.sqrt(total * ramp)
+    t = np.where(s >= total - half, end - np.sqrt(2.0 * ramp * np.maximum(total - s, 0.0)), t)
+    keep = np.concatenate([[True], np.diff(t) > 1e-9])
+    return Trajectory(t[keep], q[keep], trajectory.label)

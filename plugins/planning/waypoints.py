@@ -14,7 +14,8 @@
   (or the given dump height) there; holding. Radially the pin is placed so that the
   soil lands on the site: opening the bucket about its pin, the soil pours over the
   cutting edge while the opening turns from the spill angle to :data:`EMPTY_TILT` from
-  straight up, so it falls around where the edge is halfway through (:func:`release_offset`,
+  straight up, so it falls around where the edge is once half the load has gone — later for a
+  part load, which only starts to pour when the bucket holds less than it (:func:`release_offset`,
   about the pin's radius) — not where the closed bucket's tip was, which is 1.7 m nearer
   the cabin, nor where the opened bucket's tip ends, 1.8 m beyond;
 * **dump** (end of phase 5): the same arm pose with the bucket fully opened, so the
@@ -56,14 +57,17 @@ def _drop(arm: ArmModel, phi: FloatArray) -> FloatArray:
     return tip_z - z.min(axis=1)
 
 
-def release_offset(arm: ArmModel) -> float:
+def release_offset(arm: ArmModel, fill: float = 1.0) -> float:
     """Radius of the cutting edge relative to the bucket pin when half of the load has poured out [m].
 
     The bucket holds less the further its opening tilts past the spill angle, down to nothing at
-    :data:`EMPTY_TILT`; half has gone at the tilt halfway between the two, where the bucket angle
-    (pin -> edge) is that tilt less 180 deg.
+    :data:`EMPTY_TILT`, so a load of ``fill`` (a share of the capacity) starts to pour only once the
+    bucket holds less than it — late for a part load, with the edge already far out — and half of it has
+    gone at ``EMPTY_TILT - fill / 2 (EMPTY_TILT - spill angle)``, where the bucket angle (pin -> edge) is
+    that tilt less 180 deg.
     """
-    tilt = 0.5 * (arm.spill_angle + EMPTY_TILT)
+    fill = float(np.clip(fill, 0.0, 1.0))
+    tilt = EMPTY_TILT - 0.5 * fill * (EMPTY_TILT - arm.spill_angle)
     return float(arm.lengths[2] * np.cos(tilt - np.pi))
 
 
@@ -156,11 +160,12 @@ def _straight_free(arm: ArmModel, field: CollisionField, a: FloatArray, b: Float
 
 
 def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: Sequence[float], clearance: float,
-               margin: float) -> tuple[FloatArray, FloatArray] | None:
+               margin: float, fill: float = 1.0) -> tuple[FloatArray, FloatArray] | None:
     """Phase-4 goal (carry over the dump site) and phase-5 goal (bucket opened), or None.
 
     The ground at the dump site is ``field``'s (unless ``dump_site`` gives its height). Candidates put
-    the point where the soil lands (:func:`release_offset` from the bucket pin) at the site's radius
+    the point where a load of ``fill`` (share of the capacity) lands (:func:`release_offset` from the bucket
+    pin) at the site's radius
     first, then up to 0.5 m, 1 m, ... off it.
     """
     dx, dy = float(dump_site[0]) - base.x, float(dump_site[1]) - base.y
@@ -173,12 +178,12 @@ def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: 
         ys = float(dump_site[1]) + np.linspace(-1.0, 1.0, 9)
         gx, gy = np.meshgrid(xs, ys)
         top = float(sample_clamped(field.grid, field.heights, gx, gy).max()) - base.z
-    offsets = np.array([0.0, -0.5, 0.5, -1.0, 1.0, -1.5, -2.0])  # of the landing point from the site
+    offsets = np.array([0.0, -0.25, 0.25, -0.5, 0.5, -1.0, 1.0, -1.5, -2.0])  # of the landing point from the site
     extras = np.array([0.0, 0.5, 1.0, 2.0])  # carry heights above the lowest
     # candidates (offset, extra, carry angle), in that order of priority
     oo, ee, pp = (a.ravel() for a in np.meshgrid(np.arange(len(offsets)), extras, CARRY_ANGLES, indexing="ij"))
     length = float(arm.lengths[2])
-    rr = reach - release_offset(arm) + offsets[oo] + length * np.cos(pp)  # the carried bucket's tip
+    rr = reach - release_offset(arm, fill) + offsets[oo] + length * np.cos(pp)  # the carried bucket's tip
     # high enough that the bucket, swinging open through edge-straight-down, still clears the site
     hang = length + 0.1
     zz = top + clearance + hang + length * np.sin(pp) + ee
@@ -189,14 +194,16 @@ def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: 
     dump = carry.copy()
     dump[:, 3] = arm.machine.length_min[2] + 0.02  # bucket cylinder retracted: bucket opened
     held, opened = arm.pose_of(carry), arm.pose_of(dump)
-    # candidates that clear the ground holding the soil and, opened, let go and still clear it; nearest the
-    # site first, there one that empties the bucket (opening tilted past EMPTY_TILT) if any, then the lowest
+    # candidates that clear the ground holding the soil and, opened, let go and still clear it; first those
+    # that empty the bucket (opening tilted past EMPTY_TILT: a part load pours out only near the end of the
+    # opening, so a pose that merely passes the spill angle may not let go of it at all), among them the
+    # nearest the site, then the lowest
     index = field.swing_index(carry[:, 0])
     good = (field.clearance(index, held) >= margin) & arm.holds(held.bucket_angle, HOLD_MARGIN)
     good &= ~arm.holds(opened.bucket_angle, 0.0) & (field.clearance(index, opened) >= margin)
     empties = arm.opening_up(opened.bucket_angle) <= np.cos(EMPTY_TILT)
     hits = np.flatnonzero(good)
     if hits.size:
-        best = hits[np.lexsort((hits, ~empties[hits], rank[hits]))[0]]
+        best = hits[np.lexsort((hits, rank[hits], ~empties[hits]))[0]]
         return carry[best], dump[best]
     return None
