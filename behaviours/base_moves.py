@@ -24,7 +24,7 @@ from earthcut.model.units import degrees
 from . import keys
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
-from .phases import neutral
+from .reference_tracking import neutral
 
 
 class MoveBase(Leaf):

@@ -26,6 +26,9 @@ class TaskError(enum.IntEnum):
     NO_CALIBRATION = 720  #: no calibration file and nominal extrinsics not allowed
     BAD_CALIBRATION = 721  #: the calibration file is missing or unreadable
     DRIVE_TIMEOUT = 730  #: the crawler did not arrive in time
+    TOO_FEW_PAIRS = 740  #: the inspection sweep captured fewer stereo pairs than it needs
+    RECONSTRUCTION_FAILED = 741  #: the inspection plugin raised or reconstructed nothing of the ROI
+    RECONSTRUCTION_TIMEOUT = 742  #: the inspection plugin did not answer within its time limit
 
     def tag(self) -> str:
         return f"[{self.value} {self.name}]"

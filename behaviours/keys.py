@@ -21,6 +21,7 @@ CALIBRATION = "/mission/calibration"  #: the mission's calibration section (file
 # Written by leaves while the mission runs.
 ELEVATION_MAP = "/map/elevation"  #: the mapping plugin's current landscape estimate
 LAST_SCAN_TIME = "/map/last_scan_time"  #: machine time of the newest LiDAR scan per sensor
+LIDAR_SCANS = "/sensors/lidar_scans"  #: the LiDAR scans that arrived this tick (UpdateLandscape drains the backend)
 INSPECTION_RESULT = "/inspection/result"  #: the latest inspection's error statistics
 MACHINE_ESTIMATE = "/machine/estimate"  #: MachineState filtered by the joint-state estimator
 MACHINE_COMMAND = "/machine/command"  #: the velocities last commanded (4,), for the estimator

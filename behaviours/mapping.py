@@ -27,7 +27,8 @@ UNBOUNDED = 1e9
 class UpdateLandscape(Leaf):
     """Feeds LiDAR scans and the arm's motion to the mapping plugin; publishes the elevation map.
 
-    Lifecycle: every tick it drains the backend's new scans and records the measured
+    Lifecycle: every tick it drains the backend's new scans (and publishes them on
+    ``scans`` for leaves that record them, such as ``Inspect``) and records the measured
     configuration; every ``1 / rate_hz`` seconds of machine time it runs one filter
     update over what arrived (with the configurations swept since the last update, for
     the bucket-sweep prediction) and writes the estimate to its ``elevation`` port.
@@ -40,6 +41,7 @@ class UpdateLandscape(Leaf):
     outputs = {
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate with variances"),
         "scan_times": Port(keys.LAST_SCAN_TIME, "newest scan time per LiDAR [s]"),
+        "scans": Port(keys.LIDAR_SCANS, "the scans that arrived this tick (for leaves that record them)"),
     }
 
     class Config(LeafConfig):
@@ -60,10 +62,12 @@ class UpdateLandscape(Leaf):
         state = backend.state()
         self._driving |= state.moving_base
         self._swept.append(np.asarray(state.q, dtype=float))
-        for scan in backend.lidar_scans():
+        arrived = backend.lidar_scans()
+        for scan in arrived:
             self._scans.append(scan)
             self._scan_times[scan.sensor] = max(scan.time, self._scan_times.get(scan.sensor, -np.inf))
         self.write("scan_times", dict(self._scan_times))
+        self.write("scans", arrived)
         if self._next_update is None:
             self._next_update = state.time
         if state.time + 1e-9 < self._next_update:

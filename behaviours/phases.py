@@ -25,30 +25,21 @@ stopped from above (INVALID)       neutral sent
 
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
 import numpy as np
 from py_trees.common import Status
 from pydantic import Field
 
-from earthcut.model.frames import wrap_angle
-from earthcut.model.messages import ActuatorCommand
 from earthcut.model.units import degrees
-from earthcut.plugins.mpc.base import MpcPlugin
 from earthcut.plugins.planning.results import CyclePlan
 
 from . import keys
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
+from .reference_tracking import EndTolerance, ReferenceTracker, neutral
 from .state import estimated_state
 from .telemetry import PhaseRecord
-
-
-def neutral(leaf: Leaf) -> None:
-    """Valves to neutral now (a zero command; the backend also goes neutral when it expires)."""
-    backend = leaf.context.require_backend()
-    backend.command(ActuatorCommand(backend.now(), np.zeros(4), hold=0.2))
 
 
 class TrackPhase(Leaf):
@@ -70,63 +61,33 @@ class TrackPhase(Leaf):
 
     def initialise(self) -> None:
         self._record: PhaseRecord | None = None
-        self._reference = None
+        self._tracker: ReferenceTracker | None = None
         try:
             plan: CyclePlan = self.read("plan")
         except KeyError:
             plan = None
         if plan is None or not plan.ok:
             return
-        self._reference = plan.phase(self.phase)
+        reference = plan.phase(self.phase)
         self._start = self.context.now()
-        self._deadline = self._start + self.config.time_factor * self._reference.duration + self.config.time_slack
-        self._end = self._reference.q[-1]
-        self._record = self.context.log.begin_phase(self.phase, self._start, self._reference.duration)
-        mpc: MpcPlugin = self.context.plugins["mpc"]  # type: ignore[assignment]
-        mpc.reset()
+        c = self.config
+        tolerance = EndTolerance(c.swing_tolerance, c.length_tolerance, c.time_factor, c.time_slack)
+        self._tracker = ReferenceTracker(self, reference, self._start, tolerance, label=self.phase)
+        self._record = self.context.log.begin_phase(self.phase, self._start, reference.duration)
 
     def update(self) -> Status:
-        if self._reference is None:
+        if self._tracker is None:
             return self._finish(Status.FAILURE, TaskError.NO_PLAN, "no cycle plan to track")
-        backend = self.context.require_backend()
-        mpc: MpcPlugin = self.context.plugins["mpc"]  # type: ignore[assignment]
-        state = estimated_state(self)
-        now = state.time
-        t_ref = now - self._start
-        reference = self._reference
-        if now > self._deadline + 1e-9:
-            return self._finish(Status.FAILURE, TaskError.PHASE_TIMEOUT,
-                                f"{self.phase} not at its end after {now - self._start:.1f} s "
-                                f"(planned {reference.duration:.1f} s); {self._distance_text(state.q)}")
-        result = mpc.track(state, reference, t_ref)
+        step = self._tracker.step(estimated_state(self))
         record = self._record
         assert record is not None
         record.ticks += 1
-        record.max_mpc_ms = max(record.max_mpc_ms, result.step_ms)
-        if not result.ok:
-            return self._finish(Status.FAILURE, TaskError.MPC_SAFE_STOP,
-                                f"MPC safe stop {int(result.code)} {result.code.name}: {result.reason}")
-        command = result.actuator_command()
-        backend.command(command)
-        self.write("command", command.velocities)
-        self.context.log.sample(now, self.phase, command.velocities, state.pressures,
-                                reference.sample(min(t_ref, reference.duration)))
-        if t_ref + 1e-9 >= reference.duration and self._at_end(state.q):
-            return self._finish(Status.SUCCESS, TaskError.NONE, "")
-        left = reference.duration - t_ref
-        self.feedback_message = (f"{self.phase}: {left:.1f} s of reference left" if left > 0 else
-                                 f"{self.phase}: settling, {self._distance_text(state.q)}")
+        record.max_mpc_ms = max(record.max_mpc_ms, step.step_ms)
+        if step.status != Status.RUNNING:
+            return self._finish(step.status, step.code, step.text)
+        self.write("command", step.command)
+        self.feedback_message = step.text
         return Status.RUNNING
-
-    def _at_end(self, q: np.ndarray) -> bool:
-        swing_error = abs(float(wrap_angle(q[0] - self._end[0])))
-        return swing_error <= self.config.swing_tolerance and bool(
-            np.all(np.abs(q[1:] - self._end[1:]) <= self.config.length_tolerance))
-
-    def _distance_text(self, q: np.ndarray) -> str:
-        swing = math.degrees(abs(float(wrap_angle(q[0] - self._end[0]))))
-        lengths = np.abs(q[1:] - self._end[1:]) * 100
-        return f"{swing:.1f} deg and {lengths.max():.1f} cm from the end"
 
     def _finish(self, status: Status, code: TaskError, text: str) -> Status:
         now = self.context.now()

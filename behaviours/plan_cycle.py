@@ -23,7 +23,6 @@ Lifecycle:
 from __future__ import annotations
 
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -40,6 +39,7 @@ from earthcut.plugins.planning.base import PlanningPlugin
 from earthcut.plugins.planning.results import CyclePlan, Outcome, ProfileKind
 
 from . import keys
+from .background import BackgroundJob, JobState
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .state import current_share, estimated_state
@@ -117,10 +117,8 @@ class PlanCycle(Leaf):
                                                             "cannot stand vertical at the ROI's edge, so the planner's "
                                                             "batter must start outside it")
 
-    _executor: ThreadPoolExecutor | None = None
-
     def initialise(self) -> None:
-        self._future: Future[PlanAnswer] | None = None
+        self._job: BackgroundJob[PlanAnswer] | None = None
         self._started = self.context.now()
         kind = _KINDS[self.config.profile]
         log = self.context.log
@@ -141,9 +139,7 @@ class PlanCycle(Leaf):
         job = dict(estimate=snapshot, target=self.read("target"), share=share, start_q=np.array(state.q),
                    dump_site=tuple(self.read("dump_site")), kind=kind,
                    tolerance=float(self.read("tolerances").final))
-        if PlanCycle._executor is None:
-            PlanCycle._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="earthcut-planner")
-        self._future = PlanCycle._executor.submit(self._plan, **job)
+        self._job = BackgroundJob("planner", self._plan, self._started, **job)
         self.feedback_message = f"planning {self.config.profile.replace('_', ' ')}"
 
     def _plan(self, estimate: HeightMap, target: Any, share: WorkShare, start_q: np.ndarray,
@@ -177,20 +173,17 @@ class PlanCycle(Leaf):
             code, text = self._early
             return self._fail(code, text)
         self._hold()
-        assert self._future is not None
-        backend = self.context.require_backend()
+        assert self._job is not None
         waited = self.context.now() - self._started
-        if backend.realtime:
-            if not self._future.done():
-                if waited > self.config.max_planning_time:
-                    return self._fail(TaskError.PLANNING_TIMEOUT, f"no plan after {waited:.1f} s")
-                self.feedback_message = f"planning ({waited:.1f} s)"
-                return Status.RUNNING
-        elif waited + 1e-9 < self.config.planning_time:
-            self.feedback_message = f"planning ({waited:.1f} of {self.config.planning_time:g} s)"
+        state = self._job.state(self.context.require_backend(), self.config.planning_time,
+                                self.config.max_planning_time)
+        if state == JobState.TIMED_OUT:
+            return self._fail(TaskError.PLANNING_TIMEOUT, f"no plan after {waited:.1f} s")
+        if state == JobState.WAITING:
+            self.feedback_message = f"planning ({waited:.1f} s)"
             return Status.RUNNING
-        answer = self._future.result()
-        self._future = None
+        answer = self._job.result()
+        self._job = None
         plan = answer.plan
         assert cycle is not None
         cycle.swing, cycle.outcome, cycle.message = answer.swing, plan.outcome.name, plan.message
@@ -221,8 +214,8 @@ class PlanCycle(Leaf):
         return Status.FAILURE
 
     def terminate(self, new_status: Status) -> None:
-        if getattr(self, "_future", None) is not None:
-            self._future.cancel()
-            self._future = None
+        if getattr(self, "_job", None) is not None:
+            self._job.cancel()
+            self._job = None
         if new_status == Status.INVALID and self._cycle is not None and self._cycle.status == "running":
             self._cycle.status, self._cycle.end = "stopped", self.context.now()

@@ -8,7 +8,7 @@ recording never changes what the machine does.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -52,6 +52,27 @@ class CycleRecord:
 
 
 @dataclass
+class InspectionRecord:
+    """One inspection sweep at a base location: what was captured, what it found, how long it took."""
+
+    index: int  # 1-based count over the whole mission
+    base_index: int
+    start: float  # machine time [s]
+    end: float = float("nan")
+    status: str = "running"  # running | success | failure | stopped | skipped (nothing to inspect)
+    reason: str = ""
+    code: int = 0
+    pairs: int = 0  # stereo pairs captured
+    stats: dict[str, Any] = field(default_factory=dict)  # reconstruction vs target over the share
+    timings: dict[str, float] = field(default_factory=dict)  # wall seconds per stage of the reconstruction
+    info: dict[str, float] = field(default_factory=dict)  # the plugin's counts (tracks, points, costs)
+    passed: bool | None = None  # InspectionPassed's verdict
+    #: the reconstruction itself, for the report's grids and plots (not serialised)
+    reconstruction: Any = field(default=None, repr=False)
+    roi: Any = field(default=None, repr=False)  # the polygon inspected
+
+
+@dataclass
 class TickSample:
     """What one tick's command asked of the machine (for the limit ratios)."""
 
@@ -67,6 +88,7 @@ class MissionLog:
 
     def __init__(self) -> None:
         self.cycles: list[CycleRecord] = []
+        self.inspections: list[InspectionRecord] = []
         self.samples: list[TickSample] = []
         self.base_index = 0
         self.base_count = 1
@@ -76,6 +98,11 @@ class MissionLog:
     def begin_cycle(self, kind: str, start: float) -> CycleRecord:
         record = CycleRecord(index=len(self.cycles) + 1, base_index=self.base_index, kind=kind, start=start)
         self.cycles.append(record)
+        return record
+
+    def begin_inspection(self, start: float) -> InspectionRecord:
+        record = InspectionRecord(index=len(self.inspections) + 1, base_index=self.base_index, start=start)
+        self.inspections.append(record)
         return record
 
     @property
@@ -100,6 +127,11 @@ class MissionLog:
     # -- readers
     def cycle_dicts(self) -> list[dict[str, Any]]:
         return [asdict(c) for c in self.cycles]
+
+    def inspection_dicts(self) -> list[dict[str, Any]]:
+        """The inspections as plain data (without the reconstruction arrays)."""
+        return [{f.name: getattr(r, f.name) for f in fields(r) if f.name not in ("reconstruction", "roi")}
+                for r in self.inspections]
 
     def sample_arrays(self) -> dict[str, FloatArray]:
         """Per-tick arrays: ``time`` (T,), ``command`` (T, 4), ``pressures`` (T, 4, 2), ``reference`` (T, 4)."""

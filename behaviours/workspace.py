@@ -18,7 +18,7 @@ from earthcut.model.grid import HeightMap
 from . import keys
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
-from .phases import neutral
+from .reference_tracking import neutral
 from .state import estimated_state
 
 #: parts checked against the ground (the bucket and the crawler are expected to touch it)

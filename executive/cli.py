@@ -57,6 +57,11 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("sim-demo", help="a scripted dig-dump cycle on the simulator; saves before/after height maps",
                    add_help=False)
 
+    p = sub.add_parser("ba", help="bundle-adjust a BAL problem file with the inspection's solver; print costs and time")
+    p.add_argument("file", metavar="FILE", help='a "Bundle Adjustment in the Large" text file (.txt or .bz2)')
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object {initial_cost, final_cost, iterations, time_s}")
+
     p = sub.add_parser("urdf", help="print the URDF of a machine file")
     p.add_argument("machine", metavar="MACHINE", help="a machine file, or a built-in name such as hx300")
     return parser
@@ -231,6 +236,29 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                 print(f"{key}\t{value:.6g}")
     if args.json:
         print(json.dumps(figures))
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------- ba
+
+
+def _cmd_ba(args: argparse.Namespace) -> int:
+    from earthcut.plugins.inspection.ba import BalFormatError, read_bal, solve_bal
+
+    try:
+        problem = read_bal(args.file)
+    except BalFormatError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_INVALID
+    result = solve_bal(problem)
+    figures = {"initial_cost": result.initial_cost, "final_cost": result.final_cost,
+               "iterations": result.iterations, "time_s": result.time_s}
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        print(f"{args.file}: {problem.n_cameras} cameras, {problem.n_points} points, {len(problem)} observations")
+        print(f"initial_cost\t{result.initial_cost:.6g}\nfinal_cost\t{result.final_cost:.6g}\n"
+              f"iterations\t{result.iterations}\ntime_s\t{result.time_s:.3f}")
     return EXIT_OK
 
 

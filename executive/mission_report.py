@@ -29,6 +29,7 @@ from earthcut.model.machine import Machine
 from earthcut.model.terrain import rasterize
 
 from . import evaluation, grids, plots
+from .inspection_report import InspectionScorer, inspection_section, reconstruction_on
 from .mission import LoadedMission
 from .mission.runtime import site_grid
 
@@ -40,13 +41,17 @@ SATURATION_EPS = 1e-3
 
 @dataclass
 class TruthRecorder:
-    """After every tick: the backend's true joint state (where it has one), for tracking errors."""
+    """After every tick: the backend's true joint state (where it has one), for tracking errors, and the
+    truth under each new inspection's reconstruction (``inspections``)."""
 
     backend: Backend
     times: list[float] = field(default_factory=list)
     q: list[FloatArray] = field(default_factory=list)
+    inspections: InspectionScorer | None = None
 
     def __call__(self, tick: int, now: float) -> None:
+        if self.inspections is not None:
+            self.inspections(tick, now)
         state = self.backend.true_state()
         if state is not None:
             self.times.append(now)
@@ -175,7 +180,7 @@ def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMa
     limit_summary, series = limits(log, machine)
     out.mkdir(parents=True, exist_ok=True)
     grids_path = grids.write_grids(out / "grids.npz", grid, mask, target, initial, map_heights,
-                                   true_terrain=true_terrain)
+                                   true_terrain=true_terrain, reconstruction=reconstruction_on(grid, log))
     after = surface if np.isfinite(surface).any() else initial
     plot_paths = [
         plots.plot_elevation(out / "elevation.png", grid, initial, after, roi, mission.base_poses()),
@@ -194,7 +199,7 @@ def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMa
                  if true_terrain is not None else None),
         "base_locations": base_summary(mission, backend, log),
         "calibration": calibration_source,
-        "inspection": None,
+        "inspection": inspection_section(log, truth.inspections, spec.target, out),
         "files": {"grids": grids_path.name, "plots": [p.name for p in plot_paths]},
     }
     return results

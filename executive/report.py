@@ -64,7 +64,7 @@ class RunReport:
     dump: dict[str, Any] | None = None  # where the dumped soil landed (simulation)
     base_locations: list[dict[str, Any]] = field(default_factory=list)
     calibration: str | None = None  # where the sensor extrinsics came from ("nominal" or a file)
-    inspection: dict[str, Any] | None = None  # null until an inspection plugin exists
+    inspection: dict[str, Any] | None = None  # null when the mission has no inspection or none ran
     files: dict[str, Any] = field(default_factory=dict)  # grids.npz and plots beside the report
     timing: dict[str, Any] = field(default_factory=dict)  # the executive's own tick times, real-time factor
     backend: str | None = None

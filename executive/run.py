@@ -23,6 +23,7 @@ from earthcut.behaviours.context import MissionContext
 from .cli import EXIT_FAILED, EXIT_NOT_RUNNABLE, EXIT_OK, default_out_dir, print_messages
 from .mission import LoadedMission, Selection, load_mission
 from .mission.runtime import seed_blackboard, site_setup
+from .inspection_report import InspectionScorer
 from .mission_report import TruthRecorder, mission_results
 from .progress import Progress
 from .registry import LoadFailed, RegistryError, default_registry
@@ -164,7 +165,7 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
     context.bind(backend, instances)
     settings = RunSettings(mission.spec.executive.tick_rate_hz, mission.spec.executive.max_duration_s)
     report = _report(mission, "error", "", backend_label, seed, built, [])
-    truth = TruthRecorder(backend)
+    truth = TruthRecorder(backend, inspections=InspectionScorer(backend, context.log))
     mapper = instances.get("mapping")
     progress = Progress(context.log, lambda: _map_within(mapper, mission), live=progress_display)
 

@@ -2,7 +2,8 @@
 #
 # A small mission for tests and first tries: one base location and a shallow cut —
 # a gentle 10 deg rise in front of the machine, cut down to level ground over a
-# 2 m x 2 m ROI (about 1.4 m^3 of soil, one or two bucket loads), no inspection.
+# 2 m x 2 m ROI (about 1.4 m^3 of soil, one or two bucket loads), then an inspection
+# with the boom camera (multi-view stereo over a 60 deg swing).
 name: quick
 description: one base location, shallow cut to level ground
 
@@ -26,10 +27,16 @@ base_locations:
 
 dump_site: {x: 2.0, y: -5.0, release_height: 1.5}
 
+inspection:
+  swing_range: 60      # deg, swing-only sweep centred on the ROI
+  boom_angle: 30       # deg: the camera's optical axis meets the ground 6.2 m out, the ROI's middle
+  stereo_pairs: 12
+
 plugins:
   mapping: kalman_grid
   planning: dfs_astar
   mpc: osqp
+  inspection: mvs_two_step
 
 backend: {kind: sim}
 

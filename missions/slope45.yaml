@@ -43,14 +43,15 @@ dump_site: {x: -4.5, y: 3.5, release_height: 1.5}
 
 inspection:
   swing_range: 60      # deg, swing-only sweep (+-30 deg about the ROI)
-  boom_angle: 20       # deg, held fixed during the sweep
+  boom_angle: 35       # deg, held fixed: the camera looks at the face's middle, the stretched stick
+                       # and curled bucket stay above the bank behind it
   stereo_pairs: 12
 
 plugins:
   mapping: kalman_grid
   planning: dfs_astar
   mpc: osqp
-  inspection: none     # the multi-view-stereo plugin comes with the inspection issue
+  inspection: mvs_two_step
 
 backend: {kind: sim}
 

@@ -63,14 +63,14 @@ class GridSpec:
         return np.where(inside, iy * self.shape[1] + ix, spare), inside
 
     def sample(self, values: NDArray[np.float64], xy: ArrayLike, fill: float = np.nan) -> FloatArray:
-        """Bilinear interpolation of cell-centred ``values`` at points (``fill`` off the grid)."""
+        """Bilinear interpolation of cell-centred ``values`` at points (``fill`` off the grid and at NaN points)."""
         xy = np.asarray(xy, dtype=float)
         fx = (xy[..., 0] - self.origin[0]) / self.cell - 0.5
         fy = (xy[..., 1] - self.origin[1]) / self.cell - 0.5
         ny, nx = self.shape
-        inside = (fx >= -0.5) & (fx <= nx - 0.5) & (fy >= -0.5) & (fy <= ny - 0.5)
-        fx = np.clip(fx, 0.0, nx - 1.0)
-        fy = np.clip(fy, 0.0, ny - 1.0)
+        inside = (fx >= -0.5) & (fx <= nx - 0.5) & (fy >= -0.5) & (fy <= ny - 0.5)  # False for NaN points
+        fx = np.clip(np.nan_to_num(fx), 0.0, nx - 1.0)
+        fy = np.clip(np.nan_to_num(fy), 0.0, ny - 1.0)
         x0 = np.minimum(np.floor(fx).astype(np.intp), max(nx - 2, 0))
         y0 = np.minimum(np.floor(fy).astype(np.intp), max(ny - 2, 0))
         x1 = np.minimum(x0 + 1, nx - 1)

@@ -15,7 +15,7 @@ from py_trees.common import Status
 from pydantic import Field
 
 from earthcut.backends.base import Backend, BackendConfig, SiteSetup
-from earthcut.behaviours.leaf import Leaf, LeafConfig
+from earthcut.behaviours.leaf import Leaf, LeafConfig, Unbuilt
 from earthcut.executive.registry import Registry
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec
@@ -105,6 +105,17 @@ class FakeMpc(Plugin):
         horizon: int = Field(20, ge=1)
 
 
+class Survey(Unbuilt):
+    """A declared leaf whose behaviour is not built (every real leaf is): for the unbuilt-leaf machinery."""
+
+    issue = "a survey issue (test)"
+    requires = ("inspection",)
+    summary = "a leaf declared but not built"
+
+    class Config(LeafConfig):
+        passes: int = Field(1, ge=1)
+
+
 class Recorder(Leaf):
     """RUNNING for ``ticks`` ticks (-1: for ever), then SUCCESS; logs initialise/terminate calls."""
 
@@ -168,4 +179,5 @@ def fake_registry() -> Registry:
     registry.add("behaviours", "Recorder", Recorder)
     registry.add("behaviours", "SignalSelf", SignalSelf)
     registry.add("behaviours", "Explode", Explode)
+    registry.add("behaviours", "Survey", Survey)
     return registry

@@ -19,11 +19,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from earthcut.backends.base import Backend, BackendConfig, SiteSetup
-from earthcut.model.frames import BasePose
+from earthcut.model.frames import BasePose, Transform
 from earthcut.model.grid import GridSpec, HeightMap
-from earthcut.model.messages import ActuatorCommand, Fault, LidarScan, MachineState
+from earthcut.model.messages import ActuatorCommand, CameraIntrinsics, Fault, LidarScan, MachineState, StereoPair
 from earthcut.model.trajectory import Trajectory
 from earthcut.plugins.base import Plugin
+from earthcut.plugins.inspection.base import InspectionCapture, Reconstruction, roi_grid
 from earthcut.plugins.mapping.results import ErrorStats, UpdateStats
 from earthcut.plugins.mpc.result import LocalTrajectory, MpcError, MpcResult, safe_stop
 from earthcut.plugins.planning.results import PHASES, CyclePlan, Outcome, ProfileKind
@@ -37,11 +38,13 @@ class SoilLevel:
     removal: dict[str, float] = field(default_factory=lambda: {"normal_digging": 0.3, "tip_grading": 0.12})
     landslip_after_cycle: int | None = None  # add `landslip` once this many cuts are done
     landslip: float = 0.0
+    map_blind: float = 0.0  # soil the LiDAR map does not see (until an inspection is fused into it)
     cuts: int = 0
     pending: float = 0.0  # what the planned cut under way will remove
 
     def cut_done(self) -> None:
         self.excess = max(self.excess - self.pending, 0.0)
+        self.map_blind = min(self.map_blind, self.excess)
         self.pending = 0.0
         self.cuts += 1
         if self.landslip_after_cycle is not None and self.cuts == self.landslip_after_cycle:
@@ -63,6 +66,8 @@ class KinematicBackend(Backend):
         self.cut_end: np.ndarray | None = None
         self.stroke_breach_at = stroke_breach_at
         self._last_scan = 0.0
+        self._last_pair = -np.inf
+        self.pairs: list[StereoPair] = []
         self.rate = np.zeros(4)
         self.stopped = False
 
@@ -99,8 +104,16 @@ class KinematicBackend(Backend):
         pose = BasePose().transform()
         return [LidarScan(name, self.t, np.zeros((0, 3)), pose, self.q.copy()) for name in ("cabin_lidar", "boom_lidar")]
 
-    def capture_stereo(self):
-        return None
+    def capture_stereo(self) -> StereoPair | None:
+        """A blank 16 x 12 pair at 2 Hz (the scripted inspection reads the soil level, not the images)."""
+        if self.t - self._last_pair < 0.5 - 1e-9:
+            return None
+        self._last_pair = self.t
+        image = np.zeros((12, 16), dtype=np.uint8)
+        pair = StereoPair(self.t, image, image, CameraIntrinsics(16, 12, 10.0, 10.0, 7.5, 5.5), 0.3,
+                          Transform(np.eye(3), np.zeros(3)), self.q.copy())
+        self.pairs.append(pair)
+        return pair
 
     def command(self, command: ActuatorCommand) -> None:
         self.commands.append(command)
@@ -133,9 +146,13 @@ class ScriptedMapper(Plugin):
     def coverage(self, roi, max_variance=None) -> float:
         return 1.0
 
+    def fuse(self, measurement: HeightMap) -> int:
+        self.world.map_blind = 0.0  # the map now holds what the inspection saw
+        return int(np.isfinite(measurement.heights).sum())
+
     def error_against(self, target, roi, tolerance) -> ErrorStats:
         below, above = tolerance if isinstance(tolerance, tuple) else (tolerance, tolerance)
-        e = self.world.excess
+        e = self.world.excess - self.world.map_blind
         within = 1.0 if -below <= e <= above else 0.0
         return ErrorStats(e, e, e, e, max(e, 0.0), 0.0, within, 1.0, 100, (below, above))
 
@@ -167,6 +184,26 @@ class ScriptedPlanner(Plugin):
         self.world.pending = self.world.removal[kind.value]
         self.backend.cut_end = stops[1]
         return CyclePlan(Outcome.OK, "scripted", kind=kind, phases=tuple(phases), expected_volume=0.5)
+
+
+class ScriptedInspection(Plugin):
+    """Reconstructs the share as the target plus the soil really left (SoilLevel.excess), on a 10 cm grid."""
+
+    family = "inspection"
+
+    def __init__(self, machine, world: SoilLevel, bias: float = 0.0):
+        super().__init__(machine)
+        self.world = world
+        self.bias = bias  # what it reports beyond the soil really there
+        self.captures: list[InspectionCapture] = []
+
+    def reconstruct(self, capture: InspectionCapture) -> Reconstruction:
+        self.captures.append(capture)
+        grid = roi_grid(capture.roi, 0.1, 0.0)
+        heights = np.full(grid.shape, self.world.excess + self.bias)  # the quick mission's target is level at 0 m
+        zeros = np.zeros(grid.shape)
+        return Reconstruction(grid, heights, zeros + 1e-6, zeros, np.ones(grid.shape, dtype=np.int64),
+                              [p.pose_prior for p in capture.pairs], {"total_s": 0.01})
 
 
 class TrackingMpc(Plugin):

@@ -10,7 +10,7 @@ from pathlib import Path
 import py_trees
 import pytest
 
-from executive_fakes import FakeBackend, Recorder, fake_registry
+from executive_fakes import FakeBackend, Recorder, Survey, fake_registry
 
 from earthcut.executive.cli import main, schema_json
 from earthcut.executive.registry import Registry, using
@@ -65,7 +65,7 @@ def test_tree_prints_the_whole_task(capsys, fakes):
     for expected in ["DigCycle", "TipGrading", "WithinTipGradingThreshold?", "TipGrade", "NormalDig", "MoveBase",
                      "ForEachBaseLocation", "Inspect ", "InspectionPassed?", "RedigUntilInspectionPasses", "├──"]:
         assert expected in out, expected
-    assert "not built yet (landscape inspection" in out
+    assert "not built yet" not in out  # every leaf of the default tree is built
 
 
 @pytest.mark.parametrize("fmt, check", [("ascii", lambda s: s.isascii() and "`-- " in s),
@@ -88,7 +88,9 @@ def test_plugins_lists_every_family(capsys, fakes):
     for family in ["mapping", "planning", "mpc", "inspection", "backends", "behaviours"]:
         assert re.search(rf"^{family} \(earthcut\.{family}\):$", out, re.M)
     assert "broken_planner  failed to load: ZeroDivisionError: division by zero" in out
-    assert re.search(r"^  Inspect +not built yet \(issue: landscape inspection", out, re.M)
+    assert re.search(r"^  Survey +not built yet \(issue: a survey issue \(test\)\)", out, re.M)
+    assert re.search(r"^  Inspect +built -- swing sweep, stereo capture, MVS", out, re.M)
+    assert re.search(r"^  mvs_two_step +ok", out, re.M)
     assert re.search(r"^  Wait +built -- wait on the machine's clock", out, re.M)
 
 
@@ -180,17 +182,33 @@ def test_run_a_tree_of_built_leaves(capsys, fakes, tmp_path):
     assert "quick: success" in stdout
 
 
+UNBUILT_TREE = """
+tree:
+  root:
+    Parallel:
+      name: Mission
+      policy: success_on_selected
+      selected: [Task]
+      children:
+        - UpdateLandscape
+        - Sequence:
+            name: Task
+            children:
+              - BackendHealthy
+              - Survey: {passes: 2}
+"""
+
+
 def test_run_refuses_unbuilt_leaves_and_says_so(capsys, fakes, tmp_path):
     out = tmp_path / "run"
-    rc, stdout, err = run_cli(capsys, "run", str(MISSIONS / "slope45.yaml"), "--out", str(out))
+    rc, stdout, err = run_cli(capsys, "run", str(mission_with_tree(tmp_path, UNBUILT_TREE)), "--out", str(out))
     assert rc == 3
-    assert "2 leaves of this tree are not built yet:" in err
-    assert "  Inspect: not built yet (issue: landscape inspection (multi-view stereo))" in err
-    assert "NormalDig" in stdout  # the tree is shown
+    assert "1 leaves of this tree are not built yet:" in err
+    assert re.search(r"^  \S+mission.yaml:\d+:\d+: Survey: not built yet \(issue: a survey issue \(test\)\)$", err, re.M)
+    assert "UpdateLandscape" in stdout  # the tree is shown
     report = read_report(out)
     assert report["status"] == "not_run" and "not built yet" in report["reason"]
-    assert {u["leaf"] for u in report["unbuilt"]} == {"Inspect", "InspectionPassed"}
-    assert "UpdateLandscape" not in {u["leaf"] for u in report["unbuilt"]}  # built: the mapping plugin exists
+    assert {u["leaf"] for u in report["unbuilt"]} == {"Survey"}
     assert FakeBackend.instances == []  # nothing was started
 
 
@@ -205,34 +223,20 @@ def test_run_refuses_a_backend_that_fails_to_load(capsys, tmp_path):
     assert read_report(tmp_path / "run")["missing"][0].startswith("backend 'sim' is installed but failed")
 
 
-UNBUILT_TREE = """
-tree:
-  root:
-    Parallel:
-      name: Mission
-      policy: success_on_selected
-      selected: [Task]
-      children:
-        - UpdateLandscape
-        - Sequence:
-            name: Task
-            children:
-              - BackendHealthy
-              - Inspect: {swing_range: 60, boom_angle: 20, stereo_pairs: 8}
-"""
-
-
 def test_run_allow_unbuilt_records_where_it_stopped(capsys, tmp_path):
     """On the real sim backend and mapping plugin: the map updates, then the task meets an unbuilt leaf."""
     out = tmp_path / "run"
     path = mission_with_tree(tmp_path, UNBUILT_TREE, "{kind: sim}")
-    rc, stdout, _ = run_cli(capsys, "run", str(path), "--out", str(out), "--allow-unbuilt")
+    registry = Registry()  # the installed entry points (the real sim and mapper), plus the unbuilt test leaf
+    registry.add("behaviours", "Survey", Survey)
+    with using(registry):
+        rc, stdout, _ = run_cli(capsys, "run", str(path), "--out", str(out), "--allow-unbuilt")
     assert rc == 1
     report = read_report(out)
     assert report["status"] == "failure" and report["ticks"] == 1
-    assert report["stopped_at"]["feedback"].startswith("not built yet: Inspect")
+    assert report["stopped_at"]["feedback"].startswith("not built yet: Survey")
     failed = {h["node"] for h in report["history"] if h["new"] == "FAILURE"}
-    assert "Mission/Task/Inspect" in failed
+    assert "Mission/Task/Survey" in failed
     landscape = next(b for b in report["behaviours"] if b["node"] == "Mission/UpdateLandscape")
     assert landscape["ticks"] == 1 and landscape["failures"] == 0 and report["error"] is None
     assert report["final_error"]["source"] == "true_terrain"  # the results are there even for a failed run

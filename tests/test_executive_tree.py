@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import py_trees
@@ -79,6 +80,7 @@ tree:
               - Selector: {name: Choice, children: [Fail, Succeed]}
               - Subtree: Checks
               - Inspect: {swing_range: 60, boom_angle: 20.5, stereo_pairs: 8}
+              - Survey: {passes: 2}
   subtrees:
     Checks:
       Sequence: {memory: true, children: [BackendHealthy, TargetReachable]}
@@ -93,7 +95,7 @@ def test_every_node_type_builds_the_py_trees_node(registry):
     work = top.children[1]
     assert [c.name for c in top.policy.children] == ["Work"] and top.policy.children[0] is work
     assert isinstance(work, py_trees.composites.Sequence) and work.memory is False
-    checks, retry, for_each, one_shot, guard, choice, checks_again, inspect = work.children
+    checks, retry, for_each, one_shot, guard, choice, checks_again, inspect, survey = work.children
     assert isinstance(checks, py_trees.composites.Sequence) and checks.memory
     assert checks.earthcut_subtree == "Checks" and checks_again.earthcut_subtree == "Checks"
     assert checks is not checks_again  # each reference is its own instance
@@ -109,23 +111,24 @@ def test_every_node_type_builds_the_py_trees_node(registry):
     assert guard.decorated.kind == "MoveBase" and guard.decorated.ports["target"] == "/demo/where"
     assert isinstance(choice, py_trees.composites.Selector) and choice.memory  # memory defaults to true
     assert inspect.config.boom_angle == pytest.approx(math.radians(20.5))
-    assert {u.kind for u in built.unbuilt} == {"Inspect"}
-    assert built.required_plugins() == {"inspection"}
+    assert survey.config.passes == 2
+    assert {u.kind for u in built.unbuilt} == {"Survey"}
+    assert built.required_plugins() == {"inspection", "mpc"}
 
 
 def test_unbuilt_leaves_say_where_they_are_written(registry):
     built = build(EVERY_KIND, registry)
-    [inspect] = [u for u in built.unbuilt if u.kind == "Inspect"]
-    assert inspect.where == "tree.yaml:31:17" and "landscape inspection" in inspect.issue
+    [survey] = [u for u in built.unbuilt if u.kind == "Survey"]
+    assert survey.where == "tree.yaml:32:17" and survey.issue == "a survey issue (test)"
 
 
 def test_an_unbuilt_leaf_fails_on_its_first_tick_and_says_why(registry):
-    built = build("tree:\n  root: {Inspect: {swing_range: 60, boom_angle: 20, stereo_pairs: 8}}\n", registry)
+    built = build("tree:\n  root: {Survey: {passes: 1}}\n", registry)
     leaf = built.root
     assert isinstance(leaf, Unbuilt)
     leaf.tick_once()
     assert leaf.status == Status.FAILURE
-    assert leaf.feedback_message == "not built yet: Inspect (issue: landscape inspection (multi-view stereo))"
+    assert leaf.feedback_message == "not built yet: Survey (issue: a survey issue (test))"
 
 
 def test_timeout_counts_machine_time(registry, machine):
@@ -216,8 +219,16 @@ def test_slope45_default_tree_is_the_whole_task(registry):
     assert names.count("MoveBase") == 1
 
 
-def test_without_inspection_the_default_tree_has_no_inspection_steps(registry):
-    built = build_tree(load_mission(MISSIONS / "quick.yaml").tree, registry=registry)
+@pytest.mark.parametrize("remove", ["settings", "plugin"])
+def test_without_inspection_the_default_tree_has_no_inspection_steps(registry, tmp_path, remove):
+    text = (MISSIONS / "quick.yaml").read_text().replace("machine: hx300", f"machine: {MISSIONS}/machines/hx300.yaml")
+    if remove == "settings":
+        text = re.sub(r"\ninspection:\n(  .*\n)+", "\n", text)
+    else:
+        text = text.replace("  inspection: mvs_two_step\n", "  inspection: none\n")
+    path = tmp_path / "quick.yaml"
+    path.write_text(text)
+    built = build_tree(load_mission(path).tree, registry=registry)
     names = {n.name for n in built.root.iterate()}
     assert "Inspect" not in names and "RedigUntilInspectionPasses" not in names
     assert {"NormalDig", "TipGrade", "MoveBase"} <= names
@@ -248,8 +259,10 @@ def test_round_trip_of_every_node_type(registry):
     again = build(tree_yaml(built.root), registry)
     first, second = describe(built.root), describe(again.root)
     assert first == second
-    inspect = first["children"][1]["children"][-1]
-    assert inspect["params"] == {"swing_range": 60, "boom_angle": 20.5, "stereo_pairs": 8}  # degrees again
+    inspect = first["children"][1]["children"][-2]
+    given = {key: inspect["params"][key] for key in ("swing_range", "boom_angle", "stereo_pairs")}
+    assert given == {"swing_range": 60, "boom_angle": 20.5, "stereo_pairs": 8}  # degrees again
+    assert inspect["params"]["prior_rotation_sigma"] == pytest.approx(0.5)  # a default, in degrees too
 
 
 def test_describe_compares_node_by_node(registry):

@@ -58,7 +58,7 @@ def test_slope45_is_the_papers_experiment():
 
 def test_quick_is_small():
     m = load_mission(MISSIONS / "quick.yaml")
-    assert len(m.spec.base_locations) == 1 and m.spec.inspection is None
+    assert len(m.spec.base_locations) == 1 and m.spec.inspection.stereo_pairs == 12
     assert 0.8 <= cut_volume(m) / m.machine.bucket_capacity <= 2.5
 
 
@@ -82,8 +82,8 @@ def test_angles_are_degrees_in_files_and_radians_inside(tmp_path):
 
 
 def test_defaults(tmp_path):
-    text = QUICK.replace("backend: {kind: sim}\n", "").split("executive:")[0]
-    m = load_text(tmp_path, text)
+    text = QUICK.replace("backend: {kind: sim}\n", "").replace("  inspection: mvs_two_step\n", "")
+    m = load_text(tmp_path, text.split("executive:")[0])
     assert m.spec.backend.kind == "sim" and m.backend.name == "sim"
     assert m.spec.executive.tick_rate_hz == 10.0
     assert m.spec.machine == "hx300"
@@ -93,7 +93,7 @@ def test_defaults(tmp_path):
 
 @pytest.mark.parametrize("inspection", ["none", "None", None])
 def test_no_inspection_plugin(tmp_path, inspection):
-    text = QUICK.replace("  mpc: osqp\n", f"  mpc: osqp\n  inspection: {inspection if inspection else 'null'}\n")
+    text = QUICK.replace("  inspection: mvs_two_step\n", f"  inspection: {inspection if inspection else 'null'}\n")
     assert load_text(tmp_path, text).plugins["inspection"] is None
 
 

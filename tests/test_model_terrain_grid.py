@@ -73,6 +73,8 @@ def test_grid_indices_and_bilinear_sampling():
     plane = 2.0 * xs + 3.0 * ys  # bilinear interpolation is exact on planes
     pts = np.array([[0.1, 0.4], [-1.3, 0.6], [1.6, 0.3]])
     np.testing.assert_allclose(grid.sample(plane, pts), 2.0 * pts[:, 0] + 3.0 * pts[:, 1])
+    # a NaN point (a ray that met no ground) samples as off the grid, it does not index garbage
+    assert np.isnan(grid.sample(plane, np.array([[np.nan, 0.5], [0.2, np.nan]]))).all()
     sub, window = grid.crop((-1.0, 1.0), (0.0, 1.0))
     np.testing.assert_allclose(plane[window], 2.0 * sub.centres()[0] + 3.0 * sub.centres()[1])
     hm = HeightMap(grid, plane, np.full(grid.shape, np.inf))

@@ -141,6 +141,7 @@ def test_driving_between_base_locations_takes_realistic_time(machine):
     b.start()
     target = BasePose(6.0, 0.0, 0.0, math.radians(30.0))
     b.drive_base(target)
+    assert b.state().moving_base  # from the call on, before the next step: a tree ticking now sees it
     spec = machine.spec.undercarriage
     expected = 6.0 / spec.drive_speed + math.radians(30.0) / math.radians(spec.turn_rate)
     b.advance(3.0)

@@ -51,6 +51,24 @@ def test_quick_mission_succeeds_within_tolerance_on_the_true_terrain(quick):
     assert quick["limits"]["max_power_ratio"] <= 1.01 and quick["limits"]["max_flow_ratio"] <= 1.01
 
 
+def test_the_inspection_sees_the_ground_to_a_centimetre_and_passes(quick):
+    inspection = quick["inspection"]
+    assert inspection is not None and inspection["passed"] is True
+    first = inspection["list"][0]
+    assert first["pairs"] == 12
+    # the reconstruction against the simulator's true terrain under it, at the time it was made
+    truth = first["against_truth"]
+    assert truth["median_abs_m"] <= 0.01 and truth["coverage"] >= 0.9
+    # and independently of the report's own scoring: the reconstruction written to grids.npz (on the
+    # report's 10 cm grid) against the true terrain there, over the ROI
+    grids = read_grids(Path(quick["_out"]) / "grids.npz")
+    seen = grids["roi_mask"] & np.isfinite(grids["reconstruction"])
+    assert seen.sum() >= 0.9 * grids["roi_mask"].sum()
+    error = np.abs(grids["reconstruction"][seen] - grids["true_terrain"][seen])
+    assert np.median(error) <= 0.015
+    assert (Path(quick["_out"]) / first["plots"][0]).exists()
+
+
 def test_grids_agree_with_the_report(quick):
     grids = read_grids(Path(quick["_out"]) / "grids.npz")
     recomputed = evaluation.final_error(grids["true_terrain"], grids["target"], grids["roi_mask"], 0.10,

@@ -17,7 +17,8 @@ from earthcut.executive.mission.runtime import seed_blackboard
 from earthcut.executive.runner import RunSettings, run_tree
 from earthcut.executive.tree import build_tree
 from earthcut.model.grid import GridSpec
-from task_world import KinematicBackend, ScriptedMapper, ScriptedPlanner, SoilLevel, TrackingMpc
+from task_world import (KinematicBackend, ScriptedInspection, ScriptedMapper, ScriptedPlanner, SoilLevel,
+                        TrackingMpc)
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +33,8 @@ def run(mission, world: SoilLevel, mpc_fail_in: str | None = None, stroke_breach
     backend = KinematicBackend(machine, world, machine.mid_stroke(), stroke_breach_at)
     planner = ScriptedPlanner(machine, world, backend)
     plugins = {"mapping": ScriptedMapper(machine, world, GridSpec((-6.0, -7.0), 0.5, (28, 36))),
-               "planning": planner, "mpc": TrackingMpc(machine, mpc_fail_in)}
+               "planning": planner, "mpc": TrackingMpc(machine, mpc_fail_in),
+               "inspection": ScriptedInspection(machine, world)}
     context = MissionContext(machine=machine)
     built = build_tree(mission.tree, context)
     context.bind(backend, plugins)
@@ -53,7 +55,8 @@ def test_normal_digging_then_tip_grading_then_back_after_a_landslip(mission):
     assert [c.status for c in log.cycles] == ["success"] * 5
     assert all([p.phase for p in c.phases] == ["approach", "cut", "lift", "convey", "dump"] for c in log.cycles)
     # every tick of a phase sent a command that was recorded against its reference
-    assert len(log.samples) == sum(p.ticks for c in log.cycles for p in c.phases)
+    dig_samples = [s for s in log.samples if s.phase != "inspect"]  # the inspection sweep is tracked too
+    assert len(dig_samples) == sum(p.ticks for c in log.cycles for p in c.phases)
 
 
 def test_nothing_to_dig_when_the_share_is_already_within_tolerance(mission):
@@ -66,12 +69,15 @@ def test_nothing_to_dig_when_the_share_is_already_within_tolerance(mission):
 def test_a_failed_phase_sends_neutral_and_the_cycle_is_retried(mission):
     world = SoilLevel(excess=0.25)  # within the grading threshold: tip grading, whose lift fails every time
     outcome, log, planner, backend = run(mission, world, mpc_fail_in="lift", max_duration=200.0)
-    assert outcome.status == "failure"
     failed = [p for c in log.cycles for p in c.phases if p.status == "failure"]
     assert failed and all(p.phase == "lift" and p.code == 703 for p in failed)
     # the tree tried again after each failure, up to the mission's max_dig_cycles; tip grading first,
     # then (the TipGrade branch having failed) normal digging in the same cycle
     assert len(log.cycles) == 2 * mission.spec.executive.max_dig_cycles
+    # digging gave up, and the inspection's retry began the next round with the tolerance check: the
+    # cuts (which do remove soil before each lift fails) had brought the ROI within it, so it inspected
+    assert outcome.status == "success" and len(log.inspections) == 1
+    assert log.inspections[0].start > max(c.end for c in log.cycles)
     # the last command of the tick the lift failed in (after the cut's) is neutral
     lift_end = failed[0].end
     at_failure = [c for c in backend.commands if abs(c.time - lift_end) < 1e-9]

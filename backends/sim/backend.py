@@ -22,6 +22,7 @@ same seed, inputs and call sequence are bit-identical.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -249,6 +250,8 @@ class SimBackend(Backend):
             return
         spec = self.machine.spec.undercarriage
         self._drive = DrivePlan.plan(self._base, target, self.now(), spec.drive_speed, math.radians(spec.turn_rate))
+        # the machine knows it is driving from the command on, not from the next sample
+        self._measured = dataclasses.replace(self._measured, moving_base=True)
 
     def estop(self, reason: str) -> None:
         self._estopped = True

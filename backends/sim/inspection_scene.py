@@ -24,11 +24,13 @@ from numpy.typing import NDArray
 from earthcut.model import terrain as terrain_specs
 from earthcut.model.frames import Transform
 from earthcut.model.grid import GridSpec
+from earthcut.model.inspection_pose import camera_pose, inspection_configuration
 from earthcut.model.machine import Machine, load_machine
-from earthcut.model.messages import StereoPair
+from earthcut.model.messages import LidarScan, StereoPair
 
 from .camera import StereoRenderer
 from .config import CameraSettings
+from .lidar import LidarSensor, TerrainBlocks
 from .terrain import Terrain
 
 FloatArray = NDArray[np.float64]
@@ -36,11 +38,6 @@ FloatArray = NDArray[np.float64]
 Scenario = Literal["smooth_slope", "crater", "uneven", "flat"]
 #: the four scenarios of the paper's Fig. 9, in its order
 FIG9: tuple[Scenario, ...] = ("smooth_slope", "crater", "uneven", "flat")
-
-#: arm pose while inspecting: stick and bucket folded in, out of the camera's view
-STICK_ANGLE = math.radians(-110.0)
-BUCKET_ANGLE = math.radians(-80.0)
-
 
 def fig9_terrain(scenario: Scenario) -> terrain_specs.TerrainSpec:
     """The ground of one Fig. 9 scenario: a finished 30 deg face 4.6-6.4 m out, a crater in it, bumps, or level."""
@@ -62,20 +59,6 @@ def fig9_terrain(scenario: Scenario) -> terrain_specs.TerrainSpec:
     return TypeAdapter(terrain_specs.TerrainSpec).validate_python(spec)
 
 
-def arm_configuration(machine: Machine, swing: float, boom_angle: float) -> FloatArray:
-    """``q`` (swing, three cylinder lengths) with the boom at ``boom_angle`` and stick and bucket folded."""
-    lengths = machine.kinematics.cylinder_lengths(np.array([swing, boom_angle, STICK_ANGLE, BUCKET_ANGLE]))
-    lengths = np.asarray(lengths, dtype=float)
-    return lengths if lengths.shape[-1] == 4 else np.concatenate([[swing], lengths])
-
-
-def camera_pose(machine: Machine, q: FloatArray) -> Transform:
-    """The left camera's optical frame (z forward, x right, y down) in the site frame at ``q``."""
-    mount = machine.mount("stereo_camera")
-    frames = machine.link_transforms(q)
-    return frames[mount.link] @ Transform.from_xyz_rpy(mount.xyz, mount.rpy)
-
-
 @dataclass
 class InspectionScene:
     """A rendered sweep and the truth it was rendered from."""
@@ -86,6 +69,10 @@ class InspectionScene:
     pairs: list[StereoPair]  # pose priors from the perturbed configurations
     true_poses: list[Transform]  # the left cameras' true poses
     roi: FloatArray  # (4, 2) rectangle the sweep covers
+    swing_range: float = math.radians(60.0)  # rad, the sweep
+    boom_angle: float = math.radians(20.0)  # rad
+    swing_sigma: float = math.radians(0.5)  # rad, 1-sigma error of the priors' swing ...
+    pitch_sigma: float = math.radians(0.1)  # ... and boom angle
 
     def true_heights(self, xy: FloatArray) -> FloatArray:
         """True ground height at site points ``(..., 2)``."""
@@ -133,17 +120,40 @@ def render_sweep(scenario: Scenario | terrain_specs.TerrainSpec = "smooth_slope"
     rendered: list[StereoPair] = []
     truths: list[Transform] = []
     for index, swing in enumerate(swings):
-        q_true = arm_configuration(machine, float(swing), boom_angle)
+        q_true = inspection_configuration(machine, float(swing), boom_angle)
         true_pose = camera_pose(machine, q_true)
-        q_prior = arm_configuration(machine, float(swing + swing_sigma * rng.standard_normal()),
-                                    float(boom_angle + pitch_sigma * rng.standard_normal()))
-        left, right = renderer.render(terrain, true_pose, image_rng, None, noise_scale)
+        q_prior = inspection_configuration(machine, float(swing + swing_sigma * rng.standard_normal()),
+                                           float(boom_angle + pitch_sigma * rng.standard_normal()))
+        boxes = machine.bodies.boxes(machine.link_transforms(q_true))  # the machine shows where it is in view
+        left, right = renderer.render(terrain, true_pose, image_rng, boxes, noise_scale)
         rendered.append(StereoPair(time=0.5 * index, left=left, right=right, intrinsics=renderer.intrinsics,
                                    baseline=renderer.baseline, pose_prior=camera_pose(machine, q_prior),
                                    q=q_prior))
         truths.append(true_pose)
-    return InspectionScene(machine, terrain, renderer, rendered, truths, sweep_roi() if roi is None else roi)
+    return InspectionScene(machine, terrain, renderer, rendered, truths, sweep_roi() if roi is None else roi,
+                           swing_range, boom_angle, swing_sigma, pitch_sigma)
 
 
-__all__ = ["FIG9", "InspectionScene", "arm_configuration", "camera_pose", "fig9_terrain", "render_sweep",
-           "sweep_roi"]
+def sweep_scans(scene: InspectionScene, scans: int = 30, seed: int = 0) -> tuple[LidarScan, ...]:
+    """The boom LiDAR's scans over the scene's sweep: cast from the true poses, stamped with perturbed ones
+    (the same error model as the camera's priors), for the LiDAR-only baseline."""
+    machine = scene.machine
+    sensor = LidarSensor("boom_lidar", machine.spec.sensors.boom_lidar)
+    blocks = TerrainBlocks(scene.terrain)
+    link = machine.mount("boom_lidar").link
+    rigid = tuple(i for i, name in enumerate(machine.bodies.links) if name == link)
+    rng = np.random.default_rng(seed)
+    out = []
+    half = scene.swing_range / 2.0
+    for index, swing in enumerate(np.linspace(-half, half, scans)):
+        q_true = inspection_configuration(machine, float(swing), scene.boom_angle)
+        q_prior = inspection_configuration(machine, float(swing + scene.swing_sigma * rng.standard_normal()),
+                                           float(scene.boom_angle + scene.pitch_sigma * rng.standard_normal()))
+        points = sensor.scan(scene.terrain, blocks, machine.sensor_transform("boom_lidar", q_true),
+                             machine.body_boxes(q_true), rng, 1.0, (), rigid)
+        out.append(LidarScan("boom_lidar", 0.1 * index, points, machine.sensor_transform("boom_lidar", q_prior),
+                             q_prior))
+    return tuple(out)
+
+
+__all__ = ["FIG9", "InspectionScene", "fig9_terrain", "render_sweep", "sweep_roi", "sweep_scans"]

@@ -132,6 +132,10 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
         errors.extend(check_mission(spec, machine, located))
     if tree is not None and not errors:
         warnings.extend(_unchosen_plugins(tree, plugins, located, registry))
+    if spec.inspection is not None and spec.plugins.inspection is None and is_default:
+        warnings.append(located.locate(("inspection",), message="warning: an inspection sweep is set but no "
+                                                                 "inspection plugin is chosen (plugins.inspection); "
+                                                                 "the task will not inspect"))
     if errors:
         raise ConfigError(sorted(errors, key=lambda m: (m.file != str(path), m.file, m.line, m.column)))
     assert machine is not None and tree is not None and backend is not None

@@ -34,7 +34,8 @@ one, so ``earthcut tree --format yaml`` shows an author exactly what to start fr
     TipGrade / NormalDig (Sequence, memory):
         PlanCycle(profile), Approach, Cut, Lift, Convey, Dump   -- each phase MPC-tracked
 
-Without an ``inspection:`` section the inspection steps (and their Retry) are left out.
+Without an ``inspection:`` section, or with ``plugins.inspection: none``, the inspection
+steps (and their Retry) are left out.
 The DigCycle selector has memory: the choice between tip grading and normal digging is
 made at the start of each cycle and held until the cycle ends (never switching with a
 full bucket), and re-made every cycle — which is how the switch back from tip grading
@@ -79,18 +80,15 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
         {"Retry": {"name": "DigCycles", "num_failures": limits.max_dig_cycles,
                    "child": _sequence("DigThenCheck", [{"Subtree": "DigCycle"}, "WithinTolerance"])}},
     ]}}
-    if mission.inspection is not None:
+    if mission.inspection is not None and mission.plugins.inspection is not None:
         settings = mission.inspection
-        criteria = mission.tolerances.inspection
         work = {"Retry": {"name": "RedigUntilInspectionPasses", "num_failures": limits.max_inspections,
                           "child": _sequence("DigAndInspect", [
                               until_within_tolerance,
                               {"Inspect": {"swing_range": round(math.degrees(settings.swing_range), 9),
                                            "boom_angle": round(math.degrees(settings.boom_angle), 9),
                                            "stereo_pairs": settings.stereo_pairs}},
-                              {"InspectionPassed": {"max_mean_abs_error": criteria.max_mean_abs_error,
-                                                    "max_error_std": criteria.max_error_std,
-                                                    "min_coverage": criteria.min_coverage}},
+                              "InspectionPassed",
                           ])}}
     else:
         work = until_within_tolerance

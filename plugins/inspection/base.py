@@ -75,7 +75,7 @@ class Reconstruction:
     poses: list[Transform]
     timings: dict[str, float] = field(default_factory=dict)
     info: dict[str, float] = field(default_factory=dict)
-    orthophoto: NDArray[np.uint8] | None = None  # grey level per cell, top-down (rows along y)
+    orthophoto: NDArray[np.uint8] | None = None  # top-down grey levels (rows along y), plots.ORTHO_SCALE per cell side
 
     def height_map(self) -> HeightMap:
         """The reconstruction as a height map (variance inf where nothing was reconstructed)."""

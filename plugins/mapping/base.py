@@ -56,6 +56,13 @@ class MappingPlugin(Plugin, abc.ABC):
     def reset(self) -> None:
         """Forget everything: every cell back to never observed."""
 
+    def fuse(self, measurement: HeightMap) -> int:
+        """Fuse another estimate of the ground (an inspection's reconstruction) into the map.
+
+        Returns the number of map cells it updated. An estimator that cannot take one says so.
+        """
+        raise NotImplementedError(f"the {self.name or type(self).__name__} mapping plugin cannot fuse height maps")
+
     # ---------------------------------------------------------------- queries on the estimate
 
     def elevation_at(self, xy: ArrayLike) -> FloatArray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from earthcut.model.grid import GridSpec
+from earthcut.model.grid import GridSpec, HeightMap
 
 from .scratch import Scratch
 
@@ -119,3 +119,30 @@ def fuse(state: ElevationState, cells: IndexArray, prior_info: FloatArray, weigh
     state.mean[cells] += step
     state.info[cells] = posterior
     return step
+
+
+def coarsen(measurement: HeightMap, grid: GridSpec, min_fill: float = 0.5,
+            floor_variance: float = 0.005**2) -> tuple[IndexArray, FloatArray, FloatArray]:
+    """A finer height map as measurements of ``grid``'s cells: ``(cells, heights, information)``.
+
+    Each map cell gets the inverse-variance mean of the measurement cells whose centres
+    fall in it, if they fill at least ``min_fill`` of it (a cell half seen would stand
+    for the wrong area). Its variance is that of the mean but no less than
+    ``floor_variance``: the finer cells' errors are correlated (poses, calibration),
+    so averaging many does not make the coarse cell that much better.
+    """
+    xs, ys = measurement.grid.centres()
+    known = measurement.known()
+    variance = measurement.variance if measurement.variance is not None else np.full(known.shape, floor_variance)
+    z, v = measurement.heights[known], np.maximum(variance[known], 1e-12)
+    flat, inside = grid.flat_index(np.column_stack([xs[known], ys[known]]))
+    flat, z, w = flat[inside], z[inside], 1.0 / v[inside]
+    size = grid.size
+    count = np.bincount(flat, minlength=size)
+    weight = np.bincount(flat, weights=w, minlength=size)
+    weighted = np.bincount(flat, weights=w * z, minlength=size)
+    per_cell = (grid.cell / measurement.grid.cell) ** 2
+    cells = np.flatnonzero(count >= max(1.0, min_fill * per_cell))
+    heights = weighted[cells] / weight[cells]
+    information = 1.0 / np.maximum(1.0 / weight[cells], floor_variance)
+    return cells, heights, information

@@ -35,7 +35,7 @@ from earthcut.model.messages import LidarScan
 from .base import MappingPlugin
 from .cells import locate, transform_rows
 from .config import KalmanGridConfig
-from .fusion import ElevationState, accumulate, count_points, fuse
+from .fusion import ElevationState, accumulate, coarsen, count_points, fuse
 from .gating import ChangeDetector, drop_air, gate
 from .rejection import TurnedBoxes, boxes_at, footprint_cells, range_mask, swing_turned
 from .results import UpdateStats
@@ -96,6 +96,22 @@ class KalmanGridMapper(MappingPlugin):
         if self._cached is None or self._cached[0] != self._version:
             self._cached = (self._version, HeightMap(self.grid, self.state.heights(), self.state.variance()))
         return self._cached[1]
+
+    def fuse(self, measurement: HeightMap) -> int:
+        """Fuse a finer height map (the inspection's reconstruction) cell by cell, in information form.
+
+        Each map cell it fills becomes one measurement (:func:`.fusion.coarsen`); the cell's
+        estimate moves toward it by the ratio of their information, as a scan's points do.
+        """
+        cells, heights, information = coarsen(measurement, self.grid)
+        if cells.size == 0:
+            return 0
+        state = self.state
+        residual = heights - state.mean[cells]
+        fuse(state, cells, state.info[cells].copy(), information, information * residual)
+        self._moved(cells)
+        self._version += 1
+        return int(cells.size)
 
     def due(self, time: float) -> bool:
         """Whether a window of ``time_window`` has passed since the last update."""

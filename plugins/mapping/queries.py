@@ -11,27 +11,22 @@ variance inf where never observed), so any mapping plugin can answer them:
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from functools import lru_cache
-from typing import Literal, Union
+from typing import Literal
 
 import numpy as np
 from matplotlib.path import Path as PolygonPath
 from numpy.typing import ArrayLike, NDArray
-from pydantic import BaseModel
 
-from earthcut.model import terrain
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.target import Target, target_heights_at
 from earthcut.model.kinematics import ArmKinematics
 
 from .results import ErrorStats, Profile
 
 FloatArray = NDArray[np.float64]
 
-#: A target landscape: a height map, a terrain spec (:mod:`earthcut.model.terrain`)
-#: or any ``f(x, y) -> z`` on site coordinates.
-Target = Union[HeightMap, BaseModel, Callable[[FloatArray, FloatArray], FloatArray]]
 
 
 def variance_at(estimate: HeightMap, xy: ArrayLike) -> FloatArray:
@@ -115,14 +110,7 @@ def coverage(estimate: HeightMap, polygon: ArrayLike, max_variance: float | None
 def target_heights(target: Target, grid: GridSpec, mask: NDArray[np.bool_]) -> FloatArray:
     """Target heights at the centres of the masked cells."""
     xs, ys = grid.centres()
-    x, y = xs[mask], ys[mask]
-    if isinstance(target, HeightMap):
-        return target.at(np.column_stack([x, y]))
-    if isinstance(target, BaseModel):
-        return terrain.heights(target, x, y)  # type: ignore[arg-type]
-    if callable(target):
-        return np.asarray(target(x, y), dtype=float)
-    raise TypeError(f"a target is a HeightMap, a terrain spec or f(x, y) -> z, not {type(target).__name__}")
+    return target_heights_at(target, xs[mask], ys[mask])
 
 
 def _tolerance(tolerance: float | tuple[float, float]) -> tuple[float, float]:

@@ -47,7 +47,7 @@ from .normal_digging import ProfileAttempt, attack_poses, make_search, plan_norm
 from .profile_selection import lowered, select_profile
 from .results import PHASES, CyclePlan, DiggingProfile, Outcome, PhasePath, ProfileKind, Selection
 from .swept_volume import apply_cut
-from .time_allocation import PumpLimits, allocate, with_ramps
+from .time_allocation import PumpLimits, acceleration_limits, allocate, with_ramps
 from .tip_grading import UNREACHABLE_REST, plan_tip_grading
 from .waypoints import dump_poses, hover_pose, lift_pose, transit_pose
 
@@ -70,10 +70,9 @@ class ExcavationPlanner(PlanningPlugin):
                                   spill_margin=c.spill_margin, shortcut=c.shortcut)
         self.r_near = c.r_min if c.r_min is not None else machine.spec.undercarriage.length / 2.0 + 1.0
         # what the actuators can change their speed by: the swing's acceleration limit (deg/s^2 in the file);
-        # a cylinder reaches full speed in about three of its valve's time constants
         hyd = machine.hydraulics
-        self.acceleration = np.concatenate([[np.radians(machine.spec.swing.max_acceleration)],
-                                            hyd.velocity_max[1:] / (3.0 * hyd.time_constant)])
+        self.acceleration = acceleration_limits(np.radians(machine.spec.swing.max_acceleration), hyd.velocity_max,
+                                                hyd.time_constant)
 
     # ------------------------------------------------------------------ building blocks
 

@@ -73,6 +73,13 @@ def allocate(q: ArrayLike, reference_velocity: ArrayLike, label: str = "", min_d
     return Trajectory(np.concatenate([[0.0], np.cumsum(dt)]), q, label)
 
 
+def acceleration_limits(swing_acceleration: float, velocity_max: ArrayLike, time_constant: float) -> FloatArray:
+    """Largest change of rate per second of each actuator (4,): the swing's limit; a cylinder reaches
+    full speed in about three of its valve's time constants."""
+    velocity_max = np.asarray(velocity_max, dtype=float)
+    return np.concatenate([[swing_acceleration], velocity_max[1:] / (3.0 * time_constant)])
+
+
 #: knots added in each ramp (evenly spaced in time) so the piecewise-linear reference follows the ramp
 RAMP_KNOTS = 8
 

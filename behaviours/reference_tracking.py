@@ -1,0 +1,105 @@
+"""Tracking a time-stamped reference with the MPC plugin, one MPC step per tick.
+
+The dig-cycle phases and the inspection sweep move the arm the same way: the MPC
+plans from the estimated state, the first tick's worth of its local trajectory goes
+to the backend as a velocity command (valid for ``hold`` seconds, so a stalled tree
+leaves the valves neutral), and the motion is done when the reference has run out and
+the state is within tolerance of its end. :class:`ReferenceTracker` is that loop,
+for a leaf to call from its ``update``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from py_trees.common import Status
+
+from earthcut.model.frames import wrap_angle
+from earthcut.model.messages import ActuatorCommand, MachineState
+from earthcut.model.trajectory import Trajectory
+from earthcut.plugins.mpc.base import MpcPlugin
+
+from .errors import TaskError
+from .leaf import Leaf
+
+
+def neutral(leaf: Leaf) -> None:
+    """Valves to neutral now (a zero command; the backend also goes neutral when it expires)."""
+    backend = leaf.context.require_backend()
+    backend.command(ActuatorCommand(backend.now(), np.zeros(4), hold=0.2))
+
+
+@dataclass(frozen=True)
+class EndTolerance:
+    """How close to a reference's last knot the state must come, and how long it may take."""
+
+    swing: float = math.radians(3.0)  # rad
+    length: float = 0.03  # m, each cylinder
+    time_factor: float = 2.0  # the motion may take this many times the reference's duration
+    time_slack: float = 5.0  # ... plus this many seconds
+
+
+@dataclass(frozen=True)
+class TrackStep:
+    """One tick of tracking: the status, why it failed, the command sent and a sentence for the operator."""
+
+    status: Status
+    code: TaskError = TaskError.NONE
+    text: str = ""
+    command: np.ndarray | None = None
+    step_ms: float = 0.0
+
+
+class ReferenceTracker:
+    """Tracks ``reference`` (started at machine time ``start``) with the leaf's MPC plugin."""
+
+    def __init__(self, leaf: Leaf, reference: Trajectory, start: float, tolerance: EndTolerance,
+                 label: str = "") -> None:
+        self.leaf = leaf
+        self.reference = reference
+        self.start = start
+        self.tolerance = tolerance
+        self.label = label or reference.label
+        self.deadline = start + tolerance.time_factor * reference.duration + tolerance.time_slack
+        self.end = reference.q[-1]
+        self.mpc: MpcPlugin = leaf.context.plugins["mpc"]  # type: ignore[assignment]
+        self.mpc.reset()
+
+    def step(self, state: MachineState) -> TrackStep:
+        """Send this tick's command; SUCCESS at the end, FAILURE (valves neutral) on a timeout or safe stop."""
+        now = state.time
+        t_ref = now - self.start
+        if now > self.deadline + 1e-9:
+            neutral(self.leaf)
+            return TrackStep(Status.FAILURE, TaskError.PHASE_TIMEOUT,
+                             f"{self.label} not at its end after {t_ref:.1f} s (planned "
+                             f"{self.reference.duration:.1f} s); {self.distance_text(state.q)}")
+        result = self.mpc.track(state, self.reference, t_ref)
+        if not result.ok:
+            neutral(self.leaf)
+            return TrackStep(Status.FAILURE, TaskError.MPC_SAFE_STOP,
+                             f"MPC safe stop {int(result.code)} {result.code.name}: {result.reason}",
+                             step_ms=result.step_ms)
+        command = result.actuator_command()
+        self.leaf.context.require_backend().command(command)
+        log = self.leaf.context.log
+        log.sample(now, self.label, command.velocities, state.pressures,
+                   self.reference.sample(min(t_ref, self.reference.duration)))
+        if t_ref + 1e-9 >= self.reference.duration and self.at_end(state.q):
+            return TrackStep(Status.SUCCESS, command=command.velocities, step_ms=result.step_ms)
+        left = self.reference.duration - t_ref
+        text = (f"{self.label}: {left:.1f} s of reference left" if left > 0 else
+                f"{self.label}: settling, {self.distance_text(state.q)}")
+        return TrackStep(Status.RUNNING, text=text, command=command.velocities, step_ms=result.step_ms)
+
+    def at_end(self, q: np.ndarray) -> bool:
+        swing_error = abs(float(wrap_angle(q[0] - self.end[0])))
+        return swing_error <= self.tolerance.swing and bool(
+            np.all(np.abs(q[1:] - self.end[1:]) <= self.tolerance.length))
+
+    def distance_text(self, q: np.ndarray) -> str:
+        swing = math.degrees(abs(float(wrap_angle(q[0] - self.end[0]))))
+        lengths = np.abs(q[1:] - self.end[1:]) * 100
+        return f"{swing:.1f} deg and {lengths.max():.1f} cm from the end"

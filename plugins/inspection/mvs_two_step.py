@@ -1,0 +1,123 @@
+"""``mvs_two_step``: the paper's precise landscape inspection (section VII) as an inspection plugin.
+
+A thin pipeline over its stages, each in its own module:
+
+1. **Tracking** (:mod:`.tracking`): FAST corners, the strongest few hundred per image
+   spread over it, tracked through the sweep with an affine KLT initialised from the
+   real-time map and the kinematic poses; left-right matches; forward-backward,
+   epipolar and residual checks.
+2. **Two-step bundle adjustment** (:mod:`.ba`): step 1 corrects every pair's kinematic
+   pose (with its prior) jointly with a sample of a few thousand well-seen points;
+   step 2 fixes the poses and refines every tracked point, all at once. ``full_ba``
+   runs the joint problem on every point instead, for comparison.
+3. **Dense surface** (:mod:`.dense`, :mod:`.gridding`): disparity on the rectified
+   pairs that together see every ROI cell ``dense_depth`` times (at most
+   ``dense_pairs`` of them, :mod:`.views`), triangulated with the *refined* poses into
+   the fine elevation grid, with per-cell statistics and a robust gate.
+4. **Orthophoto** (:mod:`.plots`): the same pairs' grey levels, top-down.
+
+The result carries the refined poses, the stage timings (``total_s`` is their sum: the
+whole compute) and the BA's figures. On the simulator's Fig. 9 sweeps (12 pairs over
+60 deg) the median |error| against the true terrain is 1.7-4 mm in about 2 s for
+28 m^2 (``earthcut bench inspection``; docs/results.md).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+
+from earthcut.model.frames import Transform
+
+from . import gridding
+from .ba import RigProblem, full_ba, two_step_ba
+from .base import InspectionCapture, InspectionConfig, InspectionPlugin, Reconstruction, roi_grid
+from .dense import DenseSettings, dense_points
+from .gridding import GriddingSettings
+from .plots import orthophoto
+from .features import FeatureConfig
+from .tracking import TrackingConfig, track_sweep
+from .views import choose_views, roi_samples, visibility
+
+
+class MultiViewStereoConfig(InspectionConfig):
+    """Settings of the multi-view-stereo inspection."""
+
+    cell: float = Field(0.04, ge=0.01, le=0.2, description="cell of the reconstructed elevation grid [m]")
+    adjustment: Literal["two_step", "full"] = Field("two_step", description="two-step BA (the paper's) or full BA")
+    sample_points: int = Field(3000, ge=50, description="points in step 1 of the two-step BA")
+    huber_px: float = Field(2.0, gt=0, description="robust loss threshold of the BA [px]")
+    dense_pairs: int = Field(3, ge=1, description="most stereo pairs matched for the dense surface: those that "
+                                                  "together see the ROI dense_depth times over (views.choose_views)")
+    dense_depth: int = Field(3, ge=1, description="views of each ROI cell the dense pairs are chosen for")
+    tracking: TrackingConfig = Field(
+        default_factory=lambda: TrackingConfig(features=FeatureConfig(count=250)),
+        description="feature tracking; 250 corners per keyframe: the poses come out as well as with 400 (the "
+                    "kinematic priors' common error dominates), in 0.7x the time")
+    dense: DenseSettings = Field(default_factory=lambda: DenseSettings(stride=3),
+                                 description="dense stereo; every 3rd pixel: ~7 points per 4 cm cell and pair, "
+                                             "as accurate as every 2nd at 0.6x the gridding time")
+    gridding: GriddingSettings = Field(default_factory=GriddingSettings)
+
+
+class MultiViewStereo(InspectionPlugin):
+    """Multi-view stereo with two-step bundle adjustment over a swing sweep of stereo pairs."""
+
+    name: ClassVar[str] = "mvs_two_step"
+    Config: ClassVar[type[MultiViewStereoConfig]] = MultiViewStereoConfig
+    config: MultiViewStereoConfig
+
+    def reconstruct(self, capture: InspectionCapture) -> Reconstruction:
+        c = self.config
+        pairs = list(capture.pairs)
+        if len(pairs) < 2:
+            raise ValueError(f"multi-view stereo needs at least 2 stereo pairs, got {len(pairs)}")
+        timings: dict[str, float] = {}
+        clock = time.perf_counter()
+        tracks = track_sweep(pairs, capture.prior, c.tracking)
+        timings["tracking_s"] = time.perf_counter() - clock
+        problem = RigProblem(pairs[0].intrinsics, pairs[0].baseline, [p.pose_prior for p in pairs],
+                             tracks.observations, tracks.points, capture.pose_sigma)
+        info: dict[str, float] = {"tracks": float(tracks.observations.n_points),
+                                  "observations": float(len(tracks.observations))}
+        if c.adjustment == "two_step":
+            two = two_step_ba(problem, sample=c.sample_points, rng=np.random.default_rng(0), huber_px=c.huber_px)
+            poses = two.poses
+            timings["step1_s"], timings["step2_s"] = two.step1_s, two.step2_s
+            info.update(ba_initial_cost=two.step1.initial_cost, ba_final_cost=two.step1.final_cost,
+                        ba_iterations=float(two.step1.iterations))
+        else:
+            full = full_ba(problem, huber_px=c.huber_px)
+            poses = full.poses
+            timings["full_ba_s"] = full.time_s
+            info.update(ba_initial_cost=full.initial_cost, ba_final_cost=full.final_cost,
+                        ba_iterations=float(full.iterations))
+        info["pose_correction_deg_max"] = max(_rotation_deg(p.pose_prior, q) for p, q in zip(pairs, poses))
+        clock = time.perf_counter()
+        grid = roi_grid(capture.roi, c.cell, c.margin)
+        visible = visibility(pairs, poses, roi_samples(capture.roi, capture.prior))
+        chosen = choose_views(visible, c.dense_pairs, depth=c.dense_depth)
+        clouds = [dense_points(pairs[i], poses[i], capture.prior, c.dense) for i in chosen]
+        points = np.concatenate([cloud.points for cloud in clouds]) if clouds else np.zeros((0, 3))
+        timings["dense_s"] = time.perf_counter() - clock
+        clock = time.perf_counter()
+        result = gridding.grid_points(points, grid, poses, c.gridding, timings, info)
+        timings["gridding_s"] = time.perf_counter() - clock
+        clock = time.perf_counter()
+        result.orthophoto = orthophoto(result, [pairs[i] for i in chosen], [poses[i] for i in chosen])
+        timings["orthophoto_s"] = time.perf_counter() - clock
+        timings["total_s"] = sum(v for k, v in timings.items() if k != "total_s")
+        result.timings = timings
+        result.info["dense_pairs"] = float(len(chosen))
+        return result
+
+
+def _rotation_deg(a: Transform, b: Transform) -> float:
+    relative = np.asarray(a.rotation).T @ np.asarray(b.rotation)
+    return float(np.degrees(np.arccos(np.clip((np.trace(relative) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+__all__ = ["MultiViewStereo", "MultiViewStereoConfig"]
