@@ -141,7 +141,8 @@ class Inspect(Leaf):
             self.feedback_message = f"inspection {record.index}: nothing to inspect, the share is empty"
             return Status.SUCCESS
         state = estimated_state(self)
-        self._scans.extend(self._read_or("scans", []))
+        if self._stage == "sweep":  # the LiDAR scans of the sweep, for LiDAR-based inspection plugins
+            self._scans.extend(self._read_or("scans", []))
         if self._stage in ("move", "sweep"):
             assert self._tracker is not None
             step = self._tracker.step(state)

@@ -67,6 +67,11 @@ def test_the_tree_inspects_after_digging_and_the_sweep_spans_the_share(mission):
     # the boom holds its angle during the sweep: one boom cylinder length for every pair
     boom = np.array([p.q[1] for p in capture.pairs])
     assert np.ptp(boom) < 0.02
+    # the LiDAR scans handed over are the sweep's: from its first capture to its last, at 10 Hz
+    times = np.array([scan.time for scan in capture.scans])
+    first, last = capture.pairs[0].time, capture.pairs[-1].time
+    assert times.min() >= first - 0.15 and times.max() <= last + 5.0
+    assert len(capture.scans) >= 2 * 10 * (last - first) * 0.9  # two LiDARs
 
 
 def test_soil_the_map_missed_is_found_by_the_inspection_and_dug(mission):
