@@ -37,7 +37,9 @@ from earthcut.plugins.inspection.ba import full_ba, read_bal, solve_bal, two_ste
 from earthcut.plugins.inspection.ba.bal import BalProblem, bal_cost, project
 from earthcut.plugins.inspection.ba.synthetic import SyntheticSweep, synthetic_sweep
 
-BAL_FILE = Path(__file__).resolve().parents[1].parent / "shared/data/bal/problem-49-7776-pre.txt"
+#: the public Ladybug problem (49 cameras, 7776 points, as published before optimisation, "Bundle Adjustment in
+#: the Large", Agarwal et al., ECCV 2010), kept with the tests, bzip2-compressed as BAL distributes it
+BAL_FILE = Path(__file__).resolve().parents[1] / "tests/data/problem-49-7776-pre.txt.bz2"
 RIG_PAIRS = 40
 RIG_SAMPLE = 1500
 POINT_ITERATIONS = 5

@@ -202,7 +202,6 @@ def test_cli_ba_reports_bad_files_in_one_line(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not BAL_FILE.is_file(), reason="shared BAL problem not present")
 def test_the_shared_bal_problem():
     """Ladybug 49 cameras: scipy least_squares reaches 13,409 (13,392 with tight tolerances)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
