@@ -79,12 +79,12 @@ def inspection_section(log: MissionLog, scorer: InspectionScorer | None, target:
             entry["plots"] = _plots(record, target, out)
         entries.append(entry)
     # the figures of the latest inspection that reconstructed something; passed: every base location's last
-    ran = [e for e in entries if e["status"] != "skipped"]
+    ran = [e for e in entries if e.get("mean_abs_m") is not None]
     last = ran[-1] if ran else entries[-1]
     latest_per_base = {e["base_index"]: e for e in entries}
     summary = {key: last.get(key) for key in ("median_abs_m", "mean_abs_m", "coverage", "compute_s", "area_m2")}
     summary["passed"] = all(e.get("passed") is True for e in latest_per_base.values())
-    return summary | {"count": len(entries), "reconstructed": len(ran), "list": entries}
+    return summary | {"count": len(entries), "reconstructed": len(ran), "list": entries}  # reconstructed: judged ones
 
 
 def _plots(record: InspectionRecord, target: TerrainSpec, out: Path) -> list[str]:

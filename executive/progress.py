@@ -1,8 +1,9 @@
 """Live progress of a running mission: a status panel on a terminal, one plain line per cycle otherwise.
 
-Shows base location i of n, the cycle and its phase, the soil removed (the planner's
+Shows base location i of n, the cycle and its phase (or the inspection under way), the soil removed (the planner's
 expected volume of the completed cycles), the share of the ROI within tolerance on
-the map, machine time and the real-time factor. Called by the runner after every tick;
+the map, machine time and the real-time factor; without a terminal, a line per finished
+cycle and inspection. Called by the runner after every tick;
 it only reads (the mission log, the map), never acts.
 """
 
@@ -21,6 +22,15 @@ MAP_CHECK_PERIOD = 5.0
 REDRAW_PERIOD = 0.25
 
 
+def inspection_text(record: Any) -> str:
+    """What an inspection found, in a few words."""
+    stats = record.stats or {}
+    if record.status == "success" and stats:
+        return (f"mean |error| {stats['mean_abs'] * 100:.1f} cm against the target, coverage {stats['coverage']:.0%}, "
+                f"{record.pairs} pairs, {record.timings.get('total_s', 0.0):.1f} s of compute")
+    return record.reason or record.status
+
+
 class Progress:
     """The runner's ``after_tick`` hook that reports progress."""
 
@@ -36,6 +46,7 @@ class Progress:
         self._fraction: float | None = None
         self._next_map_check = 0.0
         self._printed_cycles = 0
+        self._printed_inspections = 0
         self._last_draw = -1e9
         self._live: Any = None
 
@@ -59,6 +70,9 @@ class Progress:
         cycle = log.current_cycle
         phase = cycle.phases[-1].phase if cycle and cycle.phases and cycle.status == "running" else (
             "planning" if cycle and cycle.status == "running" else "-")
+        inspection = log.inspections[-1] if log.inspections else None
+        if inspection is not None and inspection.status == "running":
+            phase = f"inspecting (inspection {inspection.index})"
         removed = sum(c.expected_volume for c in log.cycles if c.status == "success")
         elapsed = now - (self._machine_start or now)
         wall = max(self.wall_clock() - self._wall_start, 1e-9)
@@ -74,6 +88,12 @@ class Progress:
             c = finished[self._printed_cycles]
             self._printed_cycles += 1
             print(f"cycle {c.index} {c.status}: {c.message[:120]} | {self.line(now)}", file=self.stream, flush=True)
+        done = [r for r in self.log.inspections if r.status != "running"]
+        while self._printed_inspections < len(done):
+            r = done[self._printed_inspections]
+            self._printed_inspections += 1
+            print(f"inspection {r.index} {r.status}: {inspection_text(r)} | {self.line(now)}", file=self.stream,
+                  flush=True)
 
     def _draw(self, now: float) -> None:
         if self._live is None:

@@ -195,6 +195,13 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
               f"{mission.spec.tolerances.final * 100:.0f} cm; peak demand: power "
               f"{_ratio(lim.get('max_power_ratio'))}, flow {_ratio(lim.get('max_flow_ratio'))} of the limits; "
               f"pictures: {out / 'elevation.png'}, {out / 'error.png'}")
+    ins = report.inspection or {}
+    if ins.get("mean_abs_m") is not None and ins.get("compute_s") is not None:
+        truth = (f"median {ins['median_abs_m'] * 1000:.1f} mm against the true terrain, "
+                 if ins.get("median_abs_m") is not None else "")
+        print(f"inspection: {'passed' if ins['passed'] else 'not passed'} ({truth}mean |error| "
+              f"{ins['mean_abs_m'] * 100:.1f} cm against the target over {ins['area_m2']:.1f} m^2, "
+              f"{ins['compute_s']:.1f} s of compute); pictures: {out}/inspection_*.png")
     if outcome.signum is not None:
         return 128 + outcome.signum
     return EXIT_OK if outcome.status == "success" else EXIT_FAILED
