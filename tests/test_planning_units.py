@@ -235,6 +235,35 @@ def test_a_field_of_changed_heights_takes_over_only_the_columns_the_change_canno
     assert not np.array_equal(fresh.column(0), field.column(0))
 
 
+def test_batched_columns_and_bounded_check_agree_with_the_plain_ones(machine, planner):
+    """The A* search's shortcuts (columns built in one pass, a per-part bound before the per-point
+    gather) must give exactly the answers of :meth:`column` and :meth:`clearance_of_points`."""
+    rng = np.random.default_rng(5)
+    xs, ys = GRID.centres()
+    mound = 2.2 * np.exp(-(((xs - 7.0) ** 2) + ys**2) / 1.2)
+    batched = planner.collision_field(mound, GRID, BasePose(), 0.0)
+    plain = planner.collision_field(mound, GRID, BasePose(), 0.0)
+    ks = np.arange(-30, 31, 3)
+    batched._build([int(k) for k in ks])
+    for k in ks:
+        assert np.array_equal(batched._columns[int(k)], plain.column(int(k))), k
+        assert batched._house[int(k)] == plain.house_clearance(int(k)), k
+    n = 400
+    lengths = rng.uniform(machine.length_min, machine.length_max, (n, 3))
+    pose = planner.arm.pose(planner.arm.joint_angles(lengths))
+    r, z = plain.points_of(pose)
+    k = rng.integers(-30, 31, n)
+    clearance = plain.clearance_of_points(k, r, z)
+    margin = rng.uniform(-0.5, 2.0, n)
+    part = plain.point_part
+    z_low = np.stack([z[:, part == i].min(axis=1) for i in range(3)], axis=-1)
+    perm = rng.permutation(n)  # the cache holds the arm poses in another order, addressed through an index
+    node = np.argsort(perm)
+    got = batched.clears_bins(k, node, batched.point_bins(r)[perm], z[perm], z_low[perm], margin)
+    assert np.array_equal(got, clearance >= margin)
+    assert 0 < got.sum() < n  # both outcomes exercised
+
+
 def test_astar_goes_around_a_mound_and_is_no_costlier_than_needed(machine, planner):
     kin = machine.kinematics
     xs, ys = GRID.centres()

@@ -14,8 +14,10 @@ A node is free when the machine clears the ground by ``clearance`` (a *funnel*
 relaxes this near an endpoint that itself sits lower, e.g. the bucket at the point of
 attack: ``clearance_at_endpoint + funnel_rate x lattice distance``) and, with
 ``spill=True`` (phase 4, and phase 3 here too), when the bucket holds its soil —
-every orientation that would spill is an obstacle. All 80 neighbours of an expanded
-node are evaluated in one batch; the open list is a binary heap.
+every orientation that would spill is an obstacle. Validity is checked per tile of the
+lattice (:data:`TILE`), all of its nodes in one batch the first time the search touches
+it, with a per-part bound that decides most nodes before the per-point gather (exactly:
+the same answers as checking each node alone); the open list is a binary heap.
 
 Because the cost is a per-axis norm of the displacement, a straight segment between
 the endpoints is an optimal path whenever it is free; it is checked first (sampled at
@@ -107,133 +109,14 @@ class LatticeAStar:
 
         # the lattice search: only now is the lattice needed
         fixed = goal if anchor == "goal" else start
-        lattice = AxisLattice.build(arm, fixed[1:], self.step[1:])
-        # swing lattice indices relative to the field's anchor
-        ks = field.swing_index(start[0])
-        kg = field.swing_index(goal[0])
-        s_lo = int(np.floor(min(ks, kg))) - swing_pad
-        s_hi = int(np.ceil(max(ks, kg))) + swing_pad
-        lo = np.concatenate([[s_lo], lattice.lo])
-        hi = np.concatenate([[s_hi], lattice.hi])
-        span = hi - lo + 1
-        strides = np.array([span[1] * span[2] * span[3], span[2] * span[3], span[3], 1], dtype=np.intp)
-        size = int(np.prod(span))
-        anchor_q = np.concatenate([[field.swing0], fixed[1:]])
-
-        def index_of(q: FloatArray) -> NDArray[np.intp]:
-            k = np.rint((q - anchor_q) / self.step).astype(np.intp)
-            k[0] = int(np.rint(field.swing_index(q[0])))
-            return np.clip(k, lo, hi)
-
-        def config_of(k: NDArray[np.intp]) -> FloatArray:
-            return anchor_q + k * self.step
-
-        theta_table = lattice.table()
-        axis = np.arange(3)[None, :]
-        k_start, k_goal = index_of(start), index_of(goal)
-
-        def margin_of(k: NDArray[np.intp]) -> FloatArray:
-            d_s = np.abs(k - k_start).max(axis=1)
-            d_g = np.abs(k - k_goal).max(axis=1)
-            return np.minimum(clearance, np.minimum(f_start + self.funnel_rate * d_s, f_goal + self.funnel_rate * d_g))
-
-        q_goal_node = config_of(k_goal)
-        delta_goal = goal - q_goal_node
-
-        def heuristic(k: NDArray[np.intp]) -> FloatArray:
-            rest = goal - config_of(k) - delta_goal  # to the goal's lattice node
-            return self._cost(rest)
-
-        # arm-plane points per cylinder node, shared by every swing angle the search visits
-        span3 = span[1:]
-        strides3 = np.array([span3[1] * span3[2], span3[2], 1], dtype=np.intp)
-        slot_of = np.full(int(np.prod(span3)), -1, dtype=np.intp)
-        cache: dict[str, list[FloatArray]] = {"r": [], "z": [], "phi": []}
-        n_cached = 0
-
-        def points(k3: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, FloatArray]:
-            nonlocal n_cached
-            codes3 = k3 @ strides3
-            missing = np.unique(codes3[slot_of[codes3] < 0])
-            if missing.size:
-                rel3 = np.stack(np.unravel_index(missing, span3), axis=-1)
-                pose = self.arm.pose(theta_table[axis, rel3])
-                r, z = field.points_of(pose)
-                cache["r"].append(r)
-                cache["z"].append(z)
-                cache["phi"].append(pose.bucket_angle)
-                slot_of[missing] = n_cached + np.arange(len(missing))
-                n_cached += len(missing)
-                for key in cache:
-                    cache[key] = [np.concatenate(cache[key])]
-            slots = slot_of[codes3]
-            return cache["r"][0][slots], cache["z"][0][slots], cache["phi"][0][slots]
-
-        status = np.zeros(size, dtype=np.int8)  # 0 unknown, 1 free, 2 blocked
-        closed = np.zeros(size, dtype=bool)
-        g_cost = np.full(size, np.inf)
-        parent = np.full(size, -1, dtype=np.intp)
-        code_start = int((k_start - lo) @ strides)
-        code_goal = int((k_goal - lo) @ strides)
-        g_cost[code_start] = 0.0
-        counter = itertools.count()
-        h0 = float(heuristic(k_start[None])[0])
-        quantum = max(h0, 1e-9) * 1e-9  # equal-cost paths compare equal, then the smaller h goes first
-        heap = [(round(h0 / quantum), h0, next(counter), code_start)]
-        expansions = 0
-        found = False
-        while heap:
-            _, _, _, code = heapq.heappop(heap)
-            if closed[code]:
-                continue
-            closed[code] = True
-            if code == code_goal:
-                found = True
-                break
-            expansions += 1
-            if expansions > budget:
-                break
-            rel = np.array(np.unravel_index(code, span), dtype=np.intp)
-            nb = rel + MOVES
-            inside = np.all((nb >= 0) & (nb < span), axis=1)
-            moves = np.flatnonzero(inside)
-            nb = nb[moves]
-            codes = nb @ strides
-            g_new = g_cost[code] + self.move_cost[moves]
-            better = (~closed[codes]) & (g_new < g_cost[codes])
-            moves, nb, codes, g_new = moves[better], nb[better], codes[better], g_new[better]
-            if codes.size == 0:
-                continue
-            unknown = status[codes] == 0
-            if unknown.any():
-                ku = nb[unknown]
-                r, z, phi = points(ku[:, 1:])
-                ok = field.clearance_of_points(ku[:, 0] + lo[0], r, z) >= margin_of(ku + lo)
-                if spill:
-                    ok &= self.arm.holds(phi, self.spill_margin)
-                status[codes[unknown]] = np.where(ok, 1, 2)
-            free = status[codes] == 1
-            if not free.any():
-                continue
-            nb, codes, g_new = nb[free], codes[free], g_new[free]
-            g_cost[codes] = g_new
-            parent[codes] = code
-            h_new = heuristic(nb + lo)
-            for c, g, h in zip(codes.tolist(), (g_new + h_new).tolist(), h_new.tolist()):
-                heapq.heappush(heap, (round(g / quantum), h, next(counter), c))
-        if not found:
+        space = _SearchSpace(self, field, fixed, start, goal, clearance=clearance, spill=spill, swing_pad=swing_pad,
+                             f_start=f_start, f_goal=f_goal)
+        chain, expansions = space.search(budget)
+        if chain is None:
             why = "search budget exhausted" if expansions > budget else "no free path on the lattice"
             return AStarResult(None, expansions, 0.0, f"{why} after {expansions} expansions "
                                                      f"(start clearance {c_start:.2f} m, goal {c_goal:.2f} m)")
-        chain = []
-        c = code_goal
-        while c >= 0:
-            chain.append(c)
-            c = int(parent[c])
-        chain.reverse()
-        ks_path = np.array(np.unravel_index(np.array(chain), span)).T + lo
-        q = config_of(ks_path)
-        q = self._join(q, start, goal)
+        q = self._join(space.config_of(space.index_of_codes(chain)), start, goal)
         if self.shortcut and len(q) > 2:
             q = self._shortcut(q, field, clearance, spill, f_start, f_goal)
         return AStarResult(q, expansions, path_flow(arm, q), "ok")
@@ -280,3 +163,202 @@ class LatticeAStar:
             out.append(q[j])
             i = j
         return np.array(out)
+
+
+#: lattice nodes evaluated together (swing, boom, stick, bucket): validity is a pure function of the node, so
+#: checking whole tiles at once gives the per-node answers of one-by-one checks at a fraction of the numpy calls
+TILE = np.array([6, 3, 3, 3], dtype=np.intp)
+#: node status codes
+UNKNOWN, FREE, BLOCKED, CLOSED = 0, 1, 2, 3
+
+
+class _SearchSpace:
+    """One A* search: the padded 4D lattice, its lazily checked node validity and the search itself.
+
+    Node codes are flat indices into the lattice padded by one blocked layer on every side, so a
+    neighbour is ``code + offset`` with no bounds test. Validity (clearance above the margin, the
+    bucket holding its soil) and the heuristic are computed per :data:`TILE` block the first time a
+    search touches it, in one batch.
+    """
+
+    def __init__(self, astar: LatticeAStar, field: CollisionField, fixed: FloatArray, start: FloatArray,
+                 goal: FloatArray, *, clearance: float, spill: bool, swing_pad: int, f_start: float, f_goal: float):
+        self.astar, self.field, self.spill = astar, field, spill
+        self.step = astar.step
+        lattice = AxisLattice.build(astar.arm, fixed[1:], self.step[1:])
+        ks, kg = field.swing_index(start[0]), field.swing_index(goal[0])
+        s_lo = int(np.floor(min(ks, kg))) - swing_pad
+        s_hi = int(np.ceil(max(ks, kg))) + swing_pad
+        self.lo = np.concatenate([[s_lo], lattice.lo]).astype(np.intp)
+        self.hi = np.concatenate([[s_hi], lattice.hi]).astype(np.intp)
+        self.span = self.hi - self.lo + 1
+        self.span_p = self.span + 2
+        self.strides = np.array([int(np.prod(self.span_p[i + 1:])) for i in range(4)], dtype=np.intp)
+        self.anchor_q = np.concatenate([[field.swing0], fixed[1:]])
+        self.k_start, self.k_goal = self._index_of(start), self._index_of(goal)
+        self.clearance, self.f_start, self.f_goal = clearance, f_start, f_goal
+        self.goal = goal
+        self.theta_table = lattice.table()
+        self._init_points()
+        self._init_arrays()
+
+    # -------------------------------------------------------------- indices
+
+    def _index_of(self, q: FloatArray) -> NDArray[np.intp]:
+        """Nearest lattice index of a configuration (clipped to the searched box)."""
+        k = np.rint((q - self.anchor_q) / self.step).astype(np.intp)
+        k[0] = int(np.rint(self.field.swing_index(q[0])))
+        return np.clip(k, self.lo, self.hi)
+
+    def config_of(self, k: NDArray[np.intp]) -> FloatArray:
+        return self.anchor_q + k * self.step
+
+    def code_of(self, k: NDArray[np.intp]) -> NDArray[np.intp]:
+        """Padded flat codes of lattice indices ``(..., 4)``."""
+        return (k - self.lo + 1) @ self.strides
+
+    def index_of_codes(self, codes: ArrayLike) -> NDArray[np.intp]:
+        """Lattice indices ``(N, 4)`` of padded flat codes."""
+        return np.stack(np.unravel_index(np.asarray(codes, dtype=np.intp), self.span_p), axis=-1) - 1 + self.lo
+
+    # -------------------------------------------------------------- node validity
+
+    def _init_points(self) -> None:
+        """Arm-plane sample points per cylinder node, shared by every swing angle the search visits."""
+        span3 = self.span[1:]
+        self.span3 = span3
+        self.strides3 = np.array([span3[1] * span3[2], span3[2], 1], dtype=np.intp)
+        self.slot_of = np.full(int(np.prod(span3)), -1, dtype=np.intp)
+        self.cached: tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray] | None = None
+
+    def _points(self, rel3: NDArray[np.intp]) -> NDArray[np.intp]:
+        """Rows in :attr:`cached` of cylinder nodes (indices relative to ``lo``), computing the missing ones.
+
+        :attr:`cached` holds per cylinder node the column bins (:meth:`CollisionField.point_bins`) and
+        heights of the sample points, each part's lowest point and the bucket angle.
+        """
+        codes3 = rel3 @ self.strides3
+        missing = np.unique(codes3[self.slot_of[codes3] < 0])
+        if missing.size:
+            m3 = np.stack(np.unravel_index(missing, self.span3), axis=-1)
+            pose = self.astar.arm.pose(self.theta_table[np.arange(3)[None, :], m3])
+            r, z = self.field.points_of(pose)
+            part = self.field.point_part
+            z_low = np.stack([z[:, part == i].min(axis=1) for i in range(int(part.max()) + 1)], axis=-1)
+            n_cached = 0 if self.cached is None else len(self.cached[0])
+            self.slot_of[missing] = n_cached + np.arange(len(missing))
+            new = (self.field.point_bins(r), z, z_low, pose.bucket_angle)
+            self.cached = new if self.cached is None else tuple(  # type: ignore[assignment]
+                np.concatenate([a, b]) for a, b in zip(self.cached, new))
+        return self.slot_of[codes3]
+
+    def _margin_of(self, k: NDArray[np.intp]) -> FloatArray:
+        """Required clearance of lattice nodes: ``clearance``, relaxed by the funnels near the endpoints."""
+        rate = self.astar.funnel_rate
+        d_s = np.abs(k - self.k_start).max(axis=1)
+        d_g = np.abs(k - self.k_goal).max(axis=1)
+        return np.minimum(self.clearance, np.minimum(self.f_start + rate * d_s, self.f_goal + rate * d_g))
+
+    def heuristic(self, k: NDArray[np.intp]) -> FloatArray:
+        """Cost of the straight move to the goal's lattice node (admissible, consistent)."""
+        rest = self.goal - self.config_of(k) - (self.goal - self.config_of(self.k_goal))
+        return self.astar._cost(rest)
+
+    def _free(self, k: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """Whether lattice nodes ``(N, 4)`` clear the ground by their margin (and, with spill, hold the soil)."""
+        node = self._points(k[:, 1:] - self.lo[1:])
+        assert self.cached is not None
+        bins, z, z_low, phi = self.cached
+        ok = self.field.clears_bins(k[:, 0], node, bins, z, z_low, self._margin_of(k))
+        if self.spill:
+            ok &= self.astar.arm.holds(phi[node], self.astar.spill_margin)
+        return ok
+
+    def _init_arrays(self) -> None:
+        """Per-node arrays; cost, parent and heuristic are written when a node's tile is checked (or pushed)."""
+        size = int(np.prod(self.span_p))
+        status = np.zeros(tuple(self.span_p), dtype=np.int8)  # UNKNOWN, FREE, BLOCKED (the padding) or CLOSED
+        for axis in range(4):
+            index = [slice(None)] * 4
+            index[axis] = [0, -1]  # type: ignore[call-overload]
+            status[tuple(index)] = BLOCKED
+        self.status = status.ravel()
+        self.h = np.empty(size)
+        self.g = np.empty(size)  # read only where the status is FREE, i.e. the tile was checked
+        self.parent = np.empty(size, dtype=np.intp)
+        self.tiles = -(-self.span_p // TILE)
+        self.tile_done = np.zeros(int(np.prod(self.tiles)), dtype=bool)
+        self.tile_local = np.stack(np.unravel_index(np.arange(int(np.prod(TILE))), TILE), axis=-1)
+
+    def evaluate(self, codes: NDArray[np.intp]) -> None:
+        """Check every node of the tiles holding the unknown nodes ``codes``: status, heuristic, cost inf."""
+        rel_p = np.stack(np.unravel_index(codes, self.span_p), axis=-1)
+        tiles = np.unique(np.ravel_multi_index(tuple((rel_p // TILE).T), self.tiles))
+        tiles = tiles[~self.tile_done[tiles]]
+        self.tile_done[tiles] = True
+        origin = np.stack(np.unravel_index(tiles, self.tiles), axis=-1) * TILE
+        nodes = (origin[:, None, :] + self.tile_local[None, :, :]).reshape(-1, 4)
+        nodes = nodes[np.all((nodes >= 1) & (nodes <= self.span), axis=1)]
+        k = nodes - 1 + self.lo
+        flat = nodes @ self.strides
+        self.status[flat] = np.where(self._free(k), FREE, BLOCKED)
+        self.h[flat] = self.heuristic(k)
+        self.g[flat] = np.inf
+
+    # -------------------------------------------------------------- the search
+
+    def search(self, budget: int) -> tuple[list[int] | None, int]:
+        """A*: the chain of node codes from the start's node to the goal's, or None; and the expansions.
+
+        Exact A* (f = g + h, h consistent), the start node taken as given. The open list is a binary heap
+        keyed on f rounded to ``quantum`` (equal-cost paths compare equal), then h, then push order.
+        """
+        offsets = MOVES @ self.strides
+        move_cost = self.astar.move_cost
+        status, h_of, g_cost, parent = self.status, self.h, self.g, self.parent
+        code_start, code_goal = int(self.code_of(self.k_start)), int(self.code_of(self.k_goal))
+        self.evaluate(np.array([code_start]))
+        g_cost[code_start] = 0.0
+        parent[code_start] = -1
+        h0 = float(self.heuristic(self.k_start[None])[0])
+        quantum = max(h0, 1e-9) * 1e-9
+        heap: list[tuple[float, float, int, int]] = [(float(round(h0 / quantum)), h0, 0, code_start)]
+        pushed = 1
+        expansions = 0
+        push, pop = heapq.heappush, heapq.heappop
+        while heap:
+            code = pop(heap)[3]
+            if status[code] == CLOSED:
+                continue
+            status[code] = CLOSED
+            if code == code_goal:
+                return self._chain(code_goal), expansions
+            expansions += 1
+            if expansions > budget:
+                break
+            codes = offsets + code
+            st = status[codes]
+            if not st.all():  # some neighbour unknown
+                self.evaluate(codes[st == UNKNOWN])
+                st = status[codes]
+            g_new = move_cost + g_cost[code]
+            sel = np.flatnonzero((st == FREE) & (g_new < g_cost[codes]))
+            if sel.size == 0:
+                continue
+            c, g = codes[sel], g_new[sel]
+            g_cost[c] = g
+            parent[c] = code
+            h = h_of[c]
+            keys = np.rint((g + h) / quantum)
+            for item in zip(keys.tolist(), h.tolist(), range(pushed, pushed + len(c)), c.tolist()):
+                push(heap, item)
+            pushed += len(c)
+        return None, expansions
+
+    def _chain(self, code: int) -> list[int]:
+        chain = []
+        while code >= 0:
+            chain.append(code)
+            code = int(self.parent[code])
+        chain.reverse()
+        return chain

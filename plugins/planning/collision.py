@@ -82,10 +82,14 @@ def sample_clamped(grid: GridSpec, values: FloatArray, x: FloatArray, y: FloatAr
     fy = np.clip((y - grid.origin[1]) / grid.cell - 0.5, 0.0, ny - 1.0)
     x0 = np.minimum(fx.astype(np.intp), max(nx - 2, 0))
     y0 = np.minimum(fy.astype(np.intp), max(ny - 2, 0))
-    x1, y1 = np.minimum(x0 + 1, nx - 1), np.minimum(y0 + 1, ny - 1)
     tx, ty = fx - x0, fy - y0
-    return (values[y0, x0] * (1 - tx) * (1 - ty) + values[y0, x1] * tx * (1 - ty)
-            + values[y1, x0] * (1 - tx) * ty + values[y1, x1] * tx * ty)
+    # flat gathers of the four corners (cheaper than 2-D fancy indexing; the same values)
+    flat = np.ravel(values)
+    i00 = y0 * nx + x0
+    dx = np.minimum(x0 + 1, nx - 1) - x0
+    dy = (np.minimum(y0 + 1, ny - 1) - y0) * nx
+    sx, sy = 1 - tx, 1 - ty
+    return flat[i00] * sx * sy + flat[i00 + dx] * tx * sy + flat[i00 + dy] * sx * ty + flat[i00 + dy + dx] * tx * ty
 
 
 class CollisionField:
@@ -149,7 +153,8 @@ class CollisionField:
 
     # ------------------------------------------------------------------ columns
 
-    def _site(self, heading: float, r: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _site(self, heading: float | FloatArray, r: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Site coordinates of column-frame points ``(r, y)`` at ``heading`` (arrays broadcast)."""
         c, s = np.cos(heading), np.sin(heading)
         return self.base.x + c * r - s * y, self.base.y + s * r + c * y
 
@@ -178,8 +183,33 @@ class CollisionField:
 
     def _tables(self, keys: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
         """Columns ``(U, 3, n_bins)`` and house clearances ``(U,)`` of swing indices ``keys``."""
-        return (np.stack([self.column(int(k)) for k in keys]),
-                np.array([self.house_clearance(int(k)) for k in keys]))
+        self._build([int(k) for k in keys])
+        return (np.stack([self._columns[int(k)] for k in keys]),
+                np.array([self._house[int(k)] for k in keys]))
+
+    def _build(self, keys: list[int]) -> None:
+        """Columns and house clearances of all swing indices ``keys`` not built yet, in one vectorised pass.
+
+        The same per-sample arithmetic as :meth:`column` and :meth:`house_clearance`, so the values are
+        identical; batching only saves the per-column numpy overhead (a search visits dozens of columns).
+        """
+        cols = sorted({k for k in keys if k not in self._columns})
+        if cols:
+            heading = (self.base.yaw + self.swing0 + np.array(cols, dtype=float) * self.dswing)[:, None, None]
+            out = np.empty((len(cols), len(PARTS), self.n_bins))
+            for i, lateral in enumerate(self.lateral):
+                x, y = self._site(heading, self.radii[None, :, None], lateral[None, None, :])
+                h = sample_clamped(self.grid, self.heights, x, y).max(axis=2) - self.base.z
+                out[:, i] = np.maximum(np.maximum(h[:, 0:-1:2], h[:, 1::2]), h[:, 2::2])
+            for k, col in zip(cols, out):
+                self._columns[k] = col
+        houses = sorted({k for k in keys if k not in self._house})
+        if houses:
+            heading = (self.base.yaw + self.swing0 + np.array(houses, dtype=float) * self.dswing)[:, None]
+            x, y = self._site(heading, self.house_r[None, :], self.house_y[None, :])
+            ground = sample_clamped(self.grid, self.heights, x, y).max(axis=1) - self.base.z
+            for k, g in zip(houses, ground.tolist()):
+                self._house[k] = self.house_bottom - g
 
     def _bin(self, r: FloatArray) -> NDArray[np.intp]:
         """Radius bin of arm-plane radii (clamped to the field)."""
@@ -196,6 +226,42 @@ class CollisionField:
         table, house = self._tables(keys)
         ground = table[rows[:, None], self.point_part[None, :], self._bin(r)]
         return np.minimum(house[rows], (z - ground).min(axis=1))
+
+    def point_bins(self, r: FloatArray) -> NDArray[np.intp]:
+        """Flat column indices ``part * n_bins + bin`` of points from :meth:`points_of`, ``(N, P)``.
+
+        Fixed per arm configuration, so a search computes them once per cylinder node and reuses them
+        at every swing angle (:meth:`clearance_of_bins`).
+        """
+        return self.point_part[None, :] * self.n_bins + self._bin(r)
+
+    def clearance_of_bins(self, swing_index: NDArray[np.intp], bins: NDArray[np.intp], z: FloatArray) -> FloatArray:
+        """:meth:`clearance_of_points` for points given by :meth:`point_bins` and heights ``z``: one flat gather."""
+        keys, rows = np.unique(swing_index, return_inverse=True)
+        table, house = self._tables(keys)
+        flat = bins + (rows * (len(PARTS) * self.n_bins))[:, None]
+        return np.minimum(house[rows], (z - np.take(table, flat)).min(axis=1))
+
+    def clears_bins(self, swing_index: NDArray[np.intp], node: NDArray[np.intp], bins: NDArray[np.intp],
+                    z: FloatArray, z_low: FloatArray, margin: FloatArray) -> NDArray[np.bool_]:
+        """Whether :meth:`clearance_of_bins` ``>= margin``, decided exactly but gathering only where needed.
+
+        ``bins``, ``z`` ``(M, P)`` and ``z_low`` ``(M, 3)`` (each part's lowest sample point) are per arm
+        pose; configuration ``i`` has swing index ``swing_index[i]`` and arm pose ``node[i]``. A part clears its column's highest ground by
+        at least ``z_low - max(column)``, so configurations whose bound already reaches the margin are free
+        without the per-point gather; the rest get the full check. Same answers, far fewer gathers away from
+        obstacles.
+        """
+        keys, rows = np.unique(swing_index, return_inverse=True)
+        table, house = self._tables(keys)
+        bound = np.minimum(house[rows], (z_low[node] - table.max(axis=2)[rows]).min(axis=1))
+        ok = bound >= margin
+        todo = np.flatnonzero(~ok)
+        if todo.size:
+            flat = bins[node[todo]] + (rows[todo] * (len(PARTS) * self.n_bins))[:, None]
+            clear = np.minimum(house[rows[todo]], (z[node[todo]] - np.take(table, flat)).min(axis=1))
+            ok[todo] = clear >= margin[todo]
+        return ok
 
     def swing_index(self, swing: FloatArray) -> FloatArray:
         return (np.asarray(swing, dtype=float) - self.swing0) / self.dswing
