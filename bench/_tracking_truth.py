@@ -51,15 +51,27 @@ def feature_truth(scene, feats: T.FeatureSet) -> np.ndarray:
     return out
 
 
-def observation_errors(scene, result: T.TrackResult) -> tuple[np.ndarray, np.ndarray]:
-    """Distance of every observation from its true position, and which are the detections themselves."""
+def detections(result: T.TrackResult) -> np.ndarray:
+    """Which observations are the detections themselves (left image of the point's keyframe)."""
     obs = result.observations
-    detection = (obs.side == LEFT) & (obs.frame == result.keyframe[obs.point])
+    return (obs.side == LEFT) & (obs.frame == result.keyframe[obs.point])
+
+
+def true_track_points(scene, result: T.TrackResult) -> np.ndarray:
+    """The true 3D point ``(P, 3)`` of every track: its detection pixel's ray on the true terrain."""
+    obs = result.observations
+    detection = detections(result)
     det_uv = np.empty((obs.n_points, 2))
     det_uv[obs.point[detection]] = obs.uv[detection]
     points = np.empty((obs.n_points, 3))
-    for j in np.unique(result.keyframe):
+    for j in np.unique(result.keyframe):  # one bisection per keyframe, all its points at once
         m = result.keyframe == j
         points[m] = true_points(scene, scene.true_poses[j], det_uv[m])
-    truth = project_true(scene, points[obs.point], obs.frame, obs.side)
-    return np.linalg.norm(obs.uv - truth, axis=1), detection
+    return points
+
+
+def observation_errors(scene, result: T.TrackResult) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of every observation from its true position, and which are the detections themselves."""
+    obs = result.observations
+    truth = project_true(scene, true_track_points(scene, result)[obs.point], obs.frame, obs.side)
+    return np.linalg.norm(obs.uv - truth, axis=1), detections(result)

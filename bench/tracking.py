@@ -28,7 +28,7 @@ import numpy as np
 
 from earthcut.backends.sim.inspection_scene import render_sweep
 from earthcut.bench import timed
-from earthcut.bench._tracking_truth import observation_errors, project_true, true_points
+from earthcut.bench._tracking_truth import feature_truth, observation_errors, project_true
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.plugins.inspection import tracking as T
 
@@ -86,11 +86,7 @@ def run(quick: bool = False) -> dict[str, float]:
     kept = T.judge(sweep, feats, stereo, config, ("klt", "residual", "forward_backward", "row")).kept
     T.attach_points(sweep, feats, stereo, kept, config, prior)
     tracks, _ = T.correct_predictions(sweep, feats, T.predict_tracks(sweep, feats, config), config)
-    points = np.empty((len(feats), 3))
-    for j in np.unique(feats.frame):
-        m = feats.frame == j
-        points[m] = true_points(scene, scene.true_poses[j], feats.xy[m])
-    truth = project_true(scene, points[tracks.feature], tracks.frame, tracks.side)
+    truth = project_true(scene, feature_truth(scene, feats)[tracks.feature], tracks.frame, tracks.side)
     klt_ms, _, _ = timed(lambda: T.run_klt(sweep, feats, tracks, config.klt), repeats, warmup=1)
     cv_ms, _, _ = timed(lambda: _cv2_lk(sweep, feats, tracks, 1), repeats, warmup=1)
     cv3_ms, _, _ = timed(lambda: _cv2_lk(sweep, feats, tracks, 3), repeats, warmup=1)

@@ -15,8 +15,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import py_trees
 
 from earthcut.backends.base import Backend, BackendConfig, SiteSetup
 from earthcut.model.frames import BasePose, Transform
@@ -225,3 +227,37 @@ class TrackingMpc(Plugin):
         times = state.time + np.array([0.0, 0.1])
         trajectory = LocalTrajectory(times, np.stack([state.q, state.q + 0.1 * u]), u[None, :])
         return MpcResult(True, MpcError.NONE, "", trajectory, u, 0.2)
+
+
+@dataclass
+class ScriptedRun:
+    """What a run of a mission's tree against the scripted world leaves to look at."""
+
+    outcome: Any  # the runner's RunOutcome
+    log: Any  # the MissionLog the leaves wrote
+    backend: KinematicBackend
+    planner: ScriptedPlanner
+    inspection: ScriptedInspection
+
+
+def run_scripted(mission, world: SoilLevel, max_duration: float, *, mpc_fail_in: str | None = None,
+                 stroke_breach_at: float | None = None, inspection_bias: float = 0.0) -> ScriptedRun:
+    """The mission's own tree (as `earthcut run` builds it) ticked against the scripted world and plugins."""
+    from earthcut.behaviours.context import MissionContext
+    from earthcut.executive.mission.runtime import seed_blackboard
+    from earthcut.executive.runner import RunSettings, run_tree
+    from earthcut.executive.tree import build_tree
+
+    py_trees.blackboard.Blackboard.clear()
+    machine = mission.machine
+    backend = KinematicBackend(machine, world, machine.mid_stroke(), stroke_breach_at)
+    planner = ScriptedPlanner(machine, world, backend)
+    inspection = ScriptedInspection(machine, world, inspection_bias)
+    plugins = {"mapping": ScriptedMapper(machine, world, GridSpec((-6.0, -7.0), 0.5, (28, 36))),
+               "planning": planner, "mpc": TrackingMpc(machine, mpc_fail_in), "inspection": inspection}
+    context = MissionContext(machine=machine)
+    built = build_tree(mission.tree, context)
+    context.bind(backend, plugins)
+    outcome = run_tree(built.root, backend, RunSettings(10.0, max_duration), handle_signals=False,
+                       before_first_tick=lambda: seed_blackboard(mission))
+    return ScriptedRun(outcome, context.log, backend, planner, inspection)

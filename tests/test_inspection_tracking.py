@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from earthcut.backends.sim.inspection_scene import render_sweep
-from earthcut.bench._tracking_truth import feature_truth, observation_errors, project_true, true_points
+from earthcut.bench._tracking_truth import (feature_truth, observation_errors, project_true,
+                                            true_track_points)
 from earthcut.model.frames import Transform, rot_z
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.messages import CameraIntrinsics
@@ -105,18 +106,11 @@ def test_left_right_matches_agree_with_the_true_disparity(scene, result):
     pairs = np.array([(left[k], i) for i, k in enumerate(key) if obs.side[i] == RIGHT and k in left])
     li, ri = pairs[:, 0], pairs[:, 1]
     assert li.size > 0.6 * (obs.side == LEFT).sum()
-    err, _ = observation_errors(scene, result)
     disparity = obs.uv[li, 0] - obs.uv[ri, 0]
     # the true disparity from the true projections of the same points
     true_disp = disparity + 0.0
     k = scene.pairs[0].intrinsics
-    det = (obs.side == LEFT) & (obs.frame == result.keyframe[obs.point])
-    det_uv = np.empty((obs.n_points, 2))
-    det_uv[obs.point[det]] = obs.uv[det]
-    pts = np.empty((obs.n_points, 3))
-    for j in np.unique(result.keyframe):
-        m = result.keyframe == j
-        pts[m] = true_points(scene, scene.true_poses[j], det_uv[m])
+    pts = true_track_points(scene, result)
     for j in range(PAIRS):
         m = obs.frame[li] == j
         pose = scene.true_poses[j]
@@ -128,15 +122,7 @@ def test_left_right_matches_agree_with_the_true_disparity(scene, result):
 
 
 def test_points_are_triangulated_with_the_priors(scene, result):
-    obs = result.observations
-    err, detection = observation_errors(scene, result)
-    det_uv = np.empty((obs.n_points, 2))
-    det_uv[obs.point[detection]] = obs.uv[detection]
-    truth = np.empty((obs.n_points, 3))
-    for j in np.unique(result.keyframe):
-        m = result.keyframe == j
-        truth[m] = true_points(scene, scene.true_poses[j], det_uv[m])
-    off = np.linalg.norm(result.points - truth, axis=1)
+    off = np.linalg.norm(result.points - true_track_points(scene, result), axis=1)
     assert np.all(np.isfinite(result.points))
     assert np.median(off) < 0.1  # the priors are ~0.5 deg off: centimetres at 4 m
     assert off.max() < 0.5

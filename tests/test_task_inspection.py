@@ -12,17 +12,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import py_trees
 import pytest
 
-from earthcut.behaviours.context import MissionContext
 from earthcut.executive.mission import load_mission
-from earthcut.executive.mission.runtime import seed_blackboard
-from earthcut.executive.runner import RunSettings, run_tree
-from earthcut.executive.tree import build_tree
-from earthcut.model.grid import GridSpec
-from task_world import (KinematicBackend, ScriptedInspection, ScriptedMapper, ScriptedPlanner, SoilLevel,
-                        TrackingMpc)
+from task_world import KinematicBackend, SoilLevel, run_scripted
+
 
 @pytest.fixture(scope="module")
 def mission(tmp_path_factory):
@@ -37,19 +31,8 @@ def mission(tmp_path_factory):
 
 
 def run(mission, world: SoilLevel, max_duration: float = 600.0, inspection_bias: float = 0.0):
-    py_trees.blackboard.Blackboard.clear()
-    machine = mission.machine
-    backend = KinematicBackend(machine, world, machine.mid_stroke())
-    inspection = ScriptedInspection(machine, world, inspection_bias)
-    plugins = {"mapping": ScriptedMapper(machine, world, GridSpec((-6.0, -7.0), 0.5, (28, 36))),
-               "planning": ScriptedPlanner(machine, world, backend), "mpc": TrackingMpc(machine),
-               "inspection": inspection}
-    context = MissionContext(machine=machine)
-    built = build_tree(mission.tree, context)
-    context.bind(backend, plugins)
-    outcome = run_tree(built.root, backend, RunSettings(10.0, max_duration), handle_signals=False,
-                       before_first_tick=lambda: seed_blackboard(mission))
-    return outcome, context.log, inspection, backend
+    r = run_scripted(mission, world, max_duration, inspection_bias=inspection_bias)
+    return r.outcome, r.log, r.inspection, r.backend
 
 
 def test_the_tree_inspects_after_digging_and_the_sweep_spans_the_share(mission):

@@ -8,17 +8,10 @@ guard) run as they do in a mission.
 from __future__ import annotations
 
 import numpy as np
-import py_trees
 import pytest
 
-from earthcut.behaviours.context import MissionContext
 from earthcut.executive.mission import load_mission
-from earthcut.executive.mission.runtime import seed_blackboard
-from earthcut.executive.runner import RunSettings, run_tree
-from earthcut.executive.tree import build_tree
-from earthcut.model.grid import GridSpec
-from task_world import (KinematicBackend, ScriptedInspection, ScriptedMapper, ScriptedPlanner, SoilLevel,
-                        TrackingMpc)
+from task_world import SoilLevel, run_scripted
 
 
 @pytest.fixture(scope="module")
@@ -28,19 +21,8 @@ def mission():
 
 def run(mission, world: SoilLevel, mpc_fail_in: str | None = None, stroke_breach_at: float | None = None,
         max_duration: float = 400.0):
-    py_trees.blackboard.Blackboard.clear()
-    machine = mission.machine
-    backend = KinematicBackend(machine, world, machine.mid_stroke(), stroke_breach_at)
-    planner = ScriptedPlanner(machine, world, backend)
-    plugins = {"mapping": ScriptedMapper(machine, world, GridSpec((-6.0, -7.0), 0.5, (28, 36))),
-               "planning": planner, "mpc": TrackingMpc(machine, mpc_fail_in),
-               "inspection": ScriptedInspection(machine, world)}
-    context = MissionContext(machine=machine)
-    built = build_tree(mission.tree, context)
-    context.bind(backend, plugins)
-    outcome = run_tree(built.root, backend, RunSettings(10.0, max_duration), handle_signals=False,
-                       before_first_tick=lambda: seed_blackboard(mission))
-    return outcome, context.log, planner, backend
+    r = run_scripted(mission, world, max_duration, mpc_fail_in=mpc_fail_in, stroke_breach_at=stroke_breach_at)
+    return r.outcome, r.log, r.planner, r.backend
 
 
 def test_normal_digging_then_tip_grading_then_back_after_a_landslip(mission):

@@ -30,15 +30,14 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from earthcut.model.frames import Transform
-
 from . import gridding
 from .ba import RigProblem, full_ba, two_step_ba
+from .ba.rotation import log_so3
 from .base import InspectionCapture, InspectionConfig, InspectionPlugin, Reconstruction, roi_grid
 from .dense import DenseSettings, dense_points
+from .features import FeatureConfig
 from .gridding import GriddingSettings
 from .plots import orthophoto
-from .features import FeatureConfig
 from .tracking import TrackingConfig, track_sweep
 from .views import choose_views, roi_samples, visibility
 
@@ -95,7 +94,10 @@ class MultiViewStereo(InspectionPlugin):
             timings["full_ba_s"] = full.time_s
             info.update(ba_initial_cost=full.initial_cost, ba_final_cost=full.final_cost,
                         ba_iterations=float(full.iterations))
-        info["pose_correction_deg_max"] = max(_rotation_deg(p.pose_prior, q) for p, q in zip(pairs, poses))
+        priors = np.stack([np.asarray(p.pose_prior.rotation) for p in pairs])
+        refined = np.stack([np.asarray(q.rotation) for q in poses])
+        correction = log_so3(np.einsum("nji,njk->nik", priors, refined))  # prior^T refined, per pair
+        info["pose_correction_deg_max"] = float(np.degrees(np.linalg.norm(correction, axis=-1).max()))
         clock = time.perf_counter()
         grid = roi_grid(capture.roi, c.cell, c.margin)
         visible = visibility(pairs, poses, roi_samples(capture.roi, capture.prior))
@@ -113,11 +115,6 @@ class MultiViewStereo(InspectionPlugin):
         result.timings = timings
         result.info["dense_pairs"] = float(len(chosen))
         return result
-
-
-def _rotation_deg(a: Transform, b: Transform) -> float:
-    relative = np.asarray(a.rotation).T @ np.asarray(b.rotation)
-    return float(np.degrees(np.arccos(np.clip((np.trace(relative) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 __all__ = ["MultiViewStereo", "MultiViewStereoConfig"]
