@@ -93,39 +93,6 @@ def _share_or_roi(leaf: Leaf) -> tuple[Any, str]:
     return leaf.read("roi"), "the ROI"
 
 
-class MapCoversRoi(Leaf):
-    """RUNNING until the map has seen ``min_coverage`` of the ROI, then SUCCESS; FAILURE after ``timeout``.
-
-    The first check of a mission: digging plans on the map, so it waits for the LiDARs'
-    first revolutions to have covered the work.
-    """
-
-    summary = "wait until the map has seen the ROI"
-    requires = ("mapping",)
-    inputs = {"roi": Port(keys.ROI, "region of interest polygon")}
-
-    class Config(LeafConfig):
-        min_coverage: float = Field(0.95, gt=0, le=1, description="share of ROI cells the map must have seen")
-        timeout: float = Field(30.0, gt=0, description="give up after this much machine time [s]")
-
-    def initialise(self) -> None:
-        self._start = self.context.now()
-
-    def update(self) -> Status:
-        mapper: MappingPlugin = self.context.plugins["mapping"]  # type: ignore[assignment]
-        seen = mapper.coverage(self.read("roi"))
-        waited = self.context.now() - self._start
-        if seen >= self.config.min_coverage:
-            self.feedback_message = f"{seen:.0%} of the ROI seen after {waited:.1f} s"
-            return Status.SUCCESS
-        if waited >= self.config.timeout - 1e-9:
-            self.feedback_message = (f"only {seen:.0%} of the ROI seen after {waited:.0f} s "
-                                     f"(need {self.config.min_coverage:.0%})")
-            return Status.FAILURE
-        self.feedback_message = f"{seen:.0%} of the ROI seen"
-        return Status.RUNNING
-
-
 class _MapCondition(Leaf):
     """A check of the map against the target over this base location's share of the ROI (the whole ROI when
     the tree works no base locations), answered by the mapping plugin."""

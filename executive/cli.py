@@ -47,6 +47,25 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed for the backend's noise (default 0)")
     p.add_argument("--allow-unbuilt", action="store_true",
                    help="run even though the tree has leaves that are not built yet (they fail when reached)")
+    p.add_argument("--emulate", action="store_true",
+                   help="with --backend can: start the emulated machine (earthcut emulate) in its own process and "
+                        "connect to it over the loopback")
+    p.add_argument("--emulator", action="store_true",
+                   help="with --backend can: connect to an `earthcut emulate` started by hand on its default ports")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                   help="with --emulate or --emulator: machine seconds per wall second (default 1; below 1 the "
+                        "emulated machine and the backend run in slow motion; the emulator's must be the same)")
+
+    p = sub.add_parser("emulate", help="the mission's excavator emulated behind CAN (socketcand hub on 127.0.0.1), "
+                                       "until Ctrl-C")
+    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("--port", type=int, default=29536, help="CAN hub port (default 29536; 0: any free one)")
+    p.add_argument("--sensor-port", type=int, default=29537, help="sensor stream port (default 29537; 0: any)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the simulator's noise (default 0)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s of machine time")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                   help="machine seconds per wall second (default 1: real time; below 1: slow motion for a computer "
+                        "too slow for the executive in real time; the backend's time_scale must match)")
 
     p = sub.add_parser("bench", help="run the benchmarks under bench/ and print their figures")
     p.add_argument("names", nargs="*", metavar="NAME", help="benchmark modules (default: all)")
@@ -127,8 +146,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         bases = len(mission.spec.base_locations)
         tree = "default tree" if mission.tree_is_default else "tree from the file"
         unbuilt = f", {len(built.unbuilt)} leaves not built yet" if built.unbuilt else ""
+        finish = ""
+        if mission.finishable is not None:
+            shares = ", ".join(f"{100 * share:.0f} %" for share in mission.finishable.shares())
+            finish = f", finishable from each base location: {shares} of the ROI"
         print(f"{path}: ok: mission {mission.name!r}, {bases} base location{'s' if bases != 1 else ''}, "
-              f"cut {volume:.1f} m^3 (~{volume / mission.machine.bucket_capacity:.0f} bucket loads), "
+              f"cut {volume:.1f} m^3 (~{volume / mission.machine.bucket_capacity:.0f} bucket loads){finish}, "
               f"{tree}{unbuilt}")
     return status
 
@@ -207,8 +230,31 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .run import run_mission
 
     out = Path(args.out) if args.out else None
+    if not 0 < args.time_scale <= 1:
+        print("earthcut run: --time-scale must be in (0, 1]", file=sys.stderr)
+        return EXIT_INVALID
+    if args.emulate and args.emulator:
+        print("earthcut run: --emulate starts an emulator, --emulator connects to one: not both", file=sys.stderr)
+        return EXIT_INVALID
+    emulate = "spawn" if args.emulate else "attach" if args.emulator else None
     return run_mission(args.mission, backend_name=args.backend, out=out, seed=args.seed,
-                       allow_unbuilt=args.allow_unbuilt)
+                       allow_unbuilt=args.allow_unbuilt, emulate=emulate, time_scale=args.time_scale)
+
+
+# ----------------------------------------------------------------------------- emulate
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    from .emulate import emulate
+
+    if args.duration is not None and not args.duration > 0:
+        print("earthcut emulate: --duration must be positive", file=sys.stderr)
+        return EXIT_INVALID
+    if not 0 < args.time_scale <= 1:
+        print("earthcut emulate: --time-scale must be in (0, 1]", file=sys.stderr)
+        return EXIT_INVALID
+    return emulate(args.mission, port=args.port, sensor_port=args.sensor_port, seed=args.seed,
+                   duration=args.duration, time_scale=args.time_scale)
 
 
 def default_out_dir(mission_name: str) -> Path:

@@ -1,15 +1,17 @@
 # yaml-language-server: $schema=../docs/schema/mission.schema.json
 #
-# The paper's experiment (section VIII): cut a 45 deg upward slope, 3.5 m wide and
-# 1.5 m high, from three base locations, to 10 cm, and inspect it with the onboard
-# stereo camera. Site frame: x forward from the first base location, z up.
+# The paper's experiment (section VIII): cut a 45 deg upward slope, 3.5 m wide and 1.5 m high,
+# from three base locations side by side along the face, and inspect it with the onboard
+# stereo camera. Site frame: x toward the face, z up.
 #
-# The site is a bank of loose soil rising at about 40 deg from 4.2 m in front of the
-# machine to 3.5 m high. The target cuts it back to a 45 deg face from 5.5 m to 7.0 m
-# with a level bench at 1.5 m behind it; inside the 3.5 m x 3 m ROI that removes about
-# 11 m^3 of bank — some 9-11 loads of the 1.27 m^3 bucket, three or four per base
-# location. The crawler moves sideways along the face (3.5 m steps, more than its
-# 3.2 m width); the dump site is behind the middle base location, in reach of all three.
+# The site is a bank of loose soil rising at about 40 deg from 4.2 m to 2.4 m high. The target
+# cuts it back to a 45 deg face from 5.5 m to 7.0 m with a level bench at 1.5 m behind it;
+# inside the 3.5 m x 3 m ROI that removes about 7 m^3 of bank, more with the cut's edges beyond
+# it. The crawler stands with the toe of the face 6.5 m from its swing axis (from there the whole
+# face and the bench are gradeable, docs/planning.md) and moves sideways along the face, 1.1 m at
+# a time: each base location works one lane of the face, the excavation planes straight at it
+# (a plane crossing the face obliquely cannot grade it). The dump site is behind the middle base
+# location, in reach of all three.
 name: slope45
 description: 45 deg upward slope, 3.5 m wide and 1.5 m high, three base locations (paper, section VIII)
 
@@ -23,7 +25,7 @@ site:
     amplitude: 0.05          # m, loose soil and gravel
     wavelength: 1.5          # m
     seed: 7
-    base: {kind: slope, angle: 40, direction: 0, toe: 4.2, height: 3.5}
+    base: {kind: slope, angle: 40, direction: 0, toe: 4.2, height: 2.4}
 
 target: {kind: slope, angle: 45, direction: 0, toe: 5.5, height: 1.5}
 
@@ -31,15 +33,17 @@ roi: {kind: rectangle, centre: [6.5, 3.5], depth: 3.0, width: 3.5, heading: 0}
 
 tolerances:
   tip_grading_threshold: 0.50   # m: switch to tip grading once within this of the target
-  final: 0.10                   # m: digging ends when |error| < 10 cm everywhere in the ROI
+  final: 0.10                   # m: digging at a base location ends when |error| < 10 cm over
+  fraction: 0.98                #    98 % of its share on the map: soil that falls at the crest runs down
+                                #    to the toe, and a few per cent of the cells can hide a mound there
   inspection: {max_mean_abs_error: 0.10, max_error_std: 0.08, min_coverage: 0.9}
 
 base_locations:
-  - {x: 0.0, y: 0.0, yaw: 0}
-  - {x: 0.0, y: 3.5, yaw: 0}
-  - {x: 0.0, y: 7.0, yaw: 0}
+  - {x: -1.0, y: 2.4, yaw: 0}
+  - {x: -1.0, y: 3.5, yaw: 0}
+  - {x: -1.0, y: 4.6, yaw: 0}
 
-dump_site: {x: -4.5, y: 3.5, release_height: 1.5}
+dump_site: {x: -6.0, y: 3.5, release_height: 1.5}
 
 inspection:
   swing_range: 60      # deg, swing-only sweep (+-30 deg about the ROI)

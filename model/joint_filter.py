@@ -66,7 +66,7 @@ class JointFilterConfig:
         if accel_noise is None:
             accel_noise = (swing_accel,) + (DEFAULT_CYLINDER_ACCEL_NOISE,) * 3
         return JointFilterConfig(
-            swing_noise=float(sensors.swing_encoder_noise),
+            swing_noise=sensors.swing_encoder.sigma,
             joint_angle_noise=np.hypot(pitch[1:], pitch[:-1]),  # a joint angle is a difference of two pitches
             rate_noise=None if rate_noise is None else np.asarray(rate_noise, dtype=float),
             accel_noise=np.asarray(accel_noise, dtype=float),

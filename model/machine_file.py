@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
+import numpy as np
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .units import Degrees, degrees
@@ -212,12 +214,34 @@ class Imu(Mount):
     noise: degrees(ge=0, le=10) = Field(0.1, description="1-sigma attitude noise [deg]")
 
 
+class SwingEncoder(_Strict):
+    """An absolute swing encoder as one is: quantised, with a repeatable error over the turn, a little noise.
+
+    The paper's "2 deg accuracy" is a bound on the error of an uncalibrated absolute encoder, most
+    of it fixed and repeatable (the zero set at installation, the once-per-turn error of the
+    encoder on the swing ring), not fresh noise on every reading. [E] A 12-bit magnetic absolute
+    encoder: 0.088 deg resolution, integral nonlinearity of a few tenths of a degree once zeroed,
+    electrical noise of a few hundredths.
+    """
+
+    resolution: degrees(ge=0, le=5) = Field(0.088, description="step of the reported angle (12 bits) [deg]")
+    nonlinearity: degrees(ge=0, le=5) = Field(0.25, description="amplitude of the repeatable once-per-turn "
+                                                                "error left after zeroing [deg]")
+    noise: degrees(ge=0, le=20) = Field(0.02, description="1-sigma white noise on each reading [deg]")
+
+    @property
+    def sigma(self) -> float:
+        """1-sigma of the reading error over the turn [rad]: noise, quantisation and the nonlinearity together
+        (what a filter or a rejection margin should allow for)."""
+        return float(np.sqrt(self.noise**2 + self.resolution**2 / 12.0 + self.nonlinearity**2 / 2.0))
+
+
 class Sensors(_Strict):
     cabin_lidar: Lidar
     boom_lidar: Lidar
     stereo_camera: StereoCamera
     imus: dict[Literal["cabin", "boom", "stick", "bucket"], Imu]
-    swing_encoder_noise: degrees(ge=0, le=20) = Field(2.0, description="1-sigma [deg]")
+    swing_encoder: SwingEncoder = Field(default_factory=SwingEncoder, description="the swing angle's encoder")
     pressure_noise_bar: NonNegative = Field(2.0, description="1-sigma cylinder pressure noise [bar]")
 
 

@@ -14,6 +14,7 @@ from earthcut.behaviours import keys
 from earthcut.behaviours.context import MissionContext
 from earthcut.behaviours.mapping import UpdateLandscape, WithinTipGradingThreshold, WithinTolerance
 from earthcut.behaviours.safety import SensorsFresh
+from earthcut.model.messages import ActuatorCommand
 from earthcut.model.terrain import TerrainSpec
 from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
 
@@ -33,7 +34,10 @@ def clean_blackboard():
 
 @pytest.fixture(scope="module")
 def mapped(machine):
-    """Two seconds of both LiDARs on level ground, through UpdateLandscape at 5 Hz."""
+    """Two seconds of both LiDARs on level ground, through UpdateLandscape at 5 Hz, the cabin swinging slowly.
+
+    (At rest the rings of a spinning LiDAR leave the same gaps revolution after revolution: the map
+    fills in as the sensors move, as it does while a machine works.)"""
     py_trees.blackboard.Blackboard.clear()
     backend = SimBackend(machine, flat_site(cell=0.1), {"camera": {"enabled": False}}, seed=1)
     mapper = KalmanGridMapper(machine, KalmanGridMapper.Config(x_range=(-6, 14), y_range=(-8, 8)))
@@ -43,6 +47,7 @@ def mapped(machine):
     backend.start()
     feedback = []
     for _ in range(20):
+        backend.command(ActuatorCommand(backend.now(), np.array([0.1, 0.0, 0.0, 0.0]), hold=0.2))
         backend.advance(0.1)
         leaf.tick_once()
         assert leaf.status == Status.RUNNING

@@ -21,6 +21,7 @@ from executive_fakes import fake_registry
 from earthcut.executive.cli import main
 from earthcut.executive.registry import using
 from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
+from earthcut.plugins.planning.planner import ExcavationPlanner
 
 DATA = Path(__file__).parent / "data" / "missions"
 CASES = sorted(DATA.glob("*.yaml"))
@@ -43,6 +44,7 @@ def expectations(path: Path) -> list[tuple[str, str]]:
 def registry():
     with using(fake_registry()) as reg:
         reg.add("mapping", "kalman_grid", KalmanGridMapper)
+        reg.add("planning", "dfs_astar", ExcavationPlanner)  # it says which part of the ROI can be finished
         yield reg
 
 

@@ -14,6 +14,8 @@ import yaml
 from executive_fakes import FakeMapper, fake_registry
 
 from earthcut.executive.cli import schema_json
+from earthcut.executive.mission.achievable import finishable
+from earthcut.plugins.planning.planner import ExcavationPlanner
 from earthcut.executive.mission import Mission, load_mission
 from earthcut.executive.mission.runtime import cut_volume, site_setup
 from earthcut.executive.registry import using
@@ -48,8 +50,16 @@ def test_slope45_is_the_papers_experiment():
     assert spec.tolerances.final == 0.10 and spec.tolerances.tip_grading_threshold == 0.50
     assert len(spec.base_locations) == 3
     poses = m.base_poses()
-    gaps = [math.hypot(b.x - a.x, b.y - a.y) for a, b in zip(poses, poses[1:])]
-    assert all(g > m.machine.width for g in gaps)
+    # side by side along the face (the crawler moved sideways), a lane apart, each facing it straight on,
+    # with the toe of the face 6.5 m from the swing axis
+    assert {b.x for b in poses} == {-1.0} and all(b.yaw == 0.0 for b in poses)
+    gaps = [b.y - a.y for a, b in zip(poses, poses[1:])]
+    width = m.machine.spec.bucket.width
+    assert all(0.5 * width <= g <= 0.9 * width for g in gaps)  # neighbouring lanes overlap
+    assert spec.target.toe - poses[0].x == pytest.approx(6.5)
+    # every part of the ROI can be finished from some base location (the real planner, whatever the registry)
+    shares = finishable(ExcavationPlanner(m.machine), spec.target, m.roi_polygon(), poses)
+    assert shares is not None and shares.any.all()
     assert spec.inspection.swing_range == pytest.approx(math.radians(60))
     loads = cut_volume(m) / m.machine.bucket_capacity
     assert loads / len(poses) >= 2.5  # several bucket loads per base location
@@ -66,9 +76,9 @@ def test_site_setup_starts_at_the_first_base_location():
     m = load_mission(MISSIONS / "slope45.yaml")
     setup = site_setup(m)
     assert setup.initial_heights.shape == setup.grid.shape
-    assert (setup.start.x, setup.start.y) == (0.0, 0.0)
+    assert (setup.start.x, setup.start.y) == (-1.0, 2.4)
     x, y, z = setup.dump_site
-    assert (x, y) == (-4.5, 3.5)
+    assert (x, y) == (-6.0, 3.5)
     assert z == pytest.approx(float(heights(m.spec.site.ground, x, y)) + 1.5)  # ground + release height
 
 

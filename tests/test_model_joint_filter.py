@@ -55,10 +55,13 @@ def rms(error: np.ndarray) -> np.ndarray:
 def test_filtered_swing_is_several_times_closer_to_the_truth(sim_run):
     raw, filtered, true, _ = sim_run
     raw_rms, filtered_rms = rms(raw - true), rms(filtered - true)
-    assert raw_rms[0] == pytest.approx(math.radians(2.0), rel=0.2)  # the encoder's noise, as the file says
-    assert filtered_rms[0] < raw_rms[0] / 4  # measured: 2.1 deg raw, 0.32 deg filtered
-    assert np.abs(filtered - true)[:, 0].max() < math.radians(1.5)
-    assert np.all(filtered_rms[1:] < raw_rms[1:] / 2)  # cylinders too (IMU noise through the moment arms)
+    # the swing encoder's error is mostly repeatable (the once-per-turn nonlinearity, 0.25 deg, and its 0.088 deg
+    # step): no filter takes it out, and the filter must not add to it (lag, overshoot) while the cabin swings
+    bound = math.radians(0.25 + 0.088 / 2 + 3 * 0.02)
+    assert np.abs(raw - true)[:, 0].max() < bound
+    assert filtered_rms[0] < raw_rms[0] + math.radians(0.1)
+    assert np.abs(filtered - true)[:, 0].max() < bound + math.radians(0.3)
+    assert np.all(filtered_rms[1:] < raw_rms[1:] / 2)  # cylinders (IMU noise through the moment arms)
 
 
 def test_filter_lag_is_small(sim_run):
@@ -80,7 +83,8 @@ def test_measurement_noise_comes_from_the_machine_file(machine):
                       - machine.kinematics.cylinder_lengths(theta - eps * e)[i + 1]) / (2 * eps)
                      for i, e in enumerate(np.eye(4)[1:])])
     pitch = math.radians(0.1)  # every IMU of hx300: 0.1 deg; a joint angle differences two of them
-    expected = np.concatenate([[math.radians(2.0)], np.abs(arms) * math.sqrt(2.0) * pitch])
+    encoder = math.radians(math.sqrt(0.02**2 + 0.088**2 / 12 + 0.25**2 / 2))  # the file's swing encoder, 1 sigma
+    expected = np.concatenate([[encoder], np.abs(arms) * math.sqrt(2.0) * pitch])
     np.testing.assert_allclose(np.sqrt(variance[:, 0]), expected, rtol=1e-4)
     assert np.all(np.sqrt(variance[:, 1]) > 0)
 

@@ -118,6 +118,8 @@ def test_angles_left_at_their_default_are_radians_too(machine):
     import math
 
     assert machine.spec.sensors.imus["cabin"].noise == pytest.approx(math.radians(0.1))  # not given in hx300.yaml
-    assert machine.spec.sensors.swing_encoder_noise == pytest.approx(math.radians(2.0))
+    encoder = machine.spec.sensors.swing_encoder
+    assert (encoder.resolution, encoder.nonlinearity, encoder.noise) == pytest.approx(
+        (math.radians(0.088), math.radians(0.25), math.radians(0.02)))
     low, high = machine.spec.sensors.cabin_lidar.vertical_fov
     assert (low, high) == pytest.approx((math.radians(-22.5), math.radians(22.5)))

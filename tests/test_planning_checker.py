@@ -30,6 +30,8 @@ TARGET_TOL = 0.02
 GROUND_TOL = 0.05
 ANGLE_TOL = np.radians(2.0)
 GRADING_TOL = 0.03
+#: half width the planner rounds a target's concave kinks over for grading (PlannerConfig.toe_rounding) [m]
+TOE_ROUNDING = 0.25
 LANE_BIN = 0.02
 #: the flow and power limits time allocation must keep (the planner's defaults, which the tests plan with)
 LIMITS = PlannerConfig()
@@ -255,15 +257,36 @@ def check_plan(machine, case: Case, plan) -> Report:
         qg = dense(sub, 0.02)
         tip = kin.tip_position(qg, base)
         err = tip[:, 2] - heights(case.target, tip[:, 0], tip[:, 1])
+        err = np.where(err > 0.0, np.maximum(err - toe_sag(case.target, base, tip), 0.0), err)
         rep.grading_error = float(np.abs(err).max())
         if rep.grading_error > GRADING_TOL:
             rep.add("grading", f"tip {rep.grading_error * 100:.1f} cm off the target while grading")
-        ang, _ = cutting_angles(machine, cut_traj.q[g])
+        ang, tips = cutting_angles(machine, cut_traj.q[g])
         dev = np.abs(ang[1:] - profile.cutting_angle)
-        if np.mean(dev <= np.radians(1.5)) < 0.9:
+        # over 90 % of the pass's length (knots crowd where the line bends: round a crest the bucket turns
+        # about an edge that hardly moves, and the direction between knots a fraction of a millimetre apart
+        # says nothing of the cut)
+        step = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+        if np.sum(step * (dev <= np.radians(1.5))) < 0.9 * np.sum(step):
             rep.add("grading", f"cutting angle not constant while grading (median deviation "
                                f"{np.degrees(np.median(dev)):.1f} deg)")
     return rep
+
+
+def toe_sag(target, base: BasePose, tip: np.ndarray) -> np.ndarray:
+    """How far a grading pass may stand above the target where it bends up (a face's toe), per tip point.
+
+    The planner rounds concave kinks of the target over :data:`TOE_ROUNDING` each side
+    (docs/planning.md): the bucket's bottom plate cannot follow a sharp concave corner. A
+    rounding never rises above the chord over that window, so the sag of the chord over the
+    target there, measured along the radius from the base, bounds it (0 on straight and convex
+    ground).
+    """
+    d = tip[:, :2] - np.array([base.x, base.y])
+    u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9) * TOE_ROUNDING
+    ahead, behind = tip[:, :2] + u, tip[:, :2] - u
+    chord = 0.5 * (heights(target, ahead[:, 0], ahead[:, 1]) + heights(target, behind[:, 0], behind[:, 1]))
+    return np.maximum(chord - heights(target, tip[:, 0], tip[:, 1]), 0.0)
 
 
 def soil_above_target(machine, case: Case, r_lo: float, r_hi: float) -> float:

@@ -80,8 +80,9 @@ def test_forced_tip_grading_where_the_planner_would_dig(machine, planner):
 
 
 def test_forced_normal_digging_that_falls_back_to_grading_says_so(machine, planner):
-    """13 cm of soil above the floor: no normal cut exists, the fallback grades, and ``kind`` tells."""
-    case = flat_case(0.18)
+    """7 cm of soil, 2 cm above the floor normal digging keeps to: no normal cut exists, the fallback grades,
+    and ``kind`` tells."""
+    case = flat_case(0.07)
     plan = planner.plan_cycle(case.height_map(), case.target, case.base, case.swing, start_pose(machine, case.dump),
                               case.dump, kind=ProfileKind.NORMAL)
     assert plan.ok and plan.kind == ProfileKind.TIP_GRADING and plan.profile.kind == ProfileKind.TIP_GRADING

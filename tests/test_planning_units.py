@@ -90,9 +90,11 @@ def test_a_pure_bucket_curl_cuts_at_a_constant_angle(machine):
     pose = arm.pose_of(q)
     d = np.diff(pose.tip, axis=0)
     angle = cutting_angle(np.arctan2(d[:, 1], d[:, 0]), arm.bottom_direction(pose)[1:])
-    # extending the bucket cylinder curls the bucket: the edge moves along the arc, heel trailing above
+    # extending the bucket cylinder curls the bucket: the edge moves along the arc about the pin, square to
+    # the pin-edge line, heel trailing above; the bottom plate lies 42 deg off that line (machine file), so
+    # the cutting angle is 90 - 42 = 48 deg throughout
     assert np.ptp(angle) < np.radians(2.5)
-    assert np.radians(20.0) < np.median(angle) < np.radians(35.0)
+    assert np.median(angle) == pytest.approx(np.radians(48.0), abs=np.radians(1.0))
 
 
 # ---------------------------------------------------------------------- swept volume
@@ -335,3 +337,29 @@ def test_plot_of_a_profile_is_written(machine, planner, tmp_path):
     whole = plan.trajectory()
     assert whole.duration == pytest.approx(sum(p.duration for p in plan.phases))
     assert [p.label.split(":")[0] for p in plan.phases] == [f"phase {i}" for i in range(1, 6)]
+
+
+# ---------------------------------------------------------------------- fallback points of attack
+
+
+def test_fallback_attacks_step_toward_the_cabin_on_the_stretch_and_stop_where_it_ends(machine):
+    """A bank rising from 5 m: the points 0.4 m apart from the attack inward, on the highest ground across the
+    bucket, stopping where the ground drops below the threshold (the stretch's toe) or at the nearest radius."""
+    from earthcut.model import BasePose, GridSpec
+    from earthcut.model.grid import HeightMap
+    from earthcut.model.terrain import PlaneTerrain, SlopeTerrain, heights
+    from earthcut.plugins.planning.excavation_plane import height_function, sample_plane
+    from earthcut.plugins.planning.profile_selection import fallback_attacks
+
+    grid = GridSpec.covering((-2.0, 12.0), (-3.0, 3.0), 0.1)
+    xs, ys = grid.centres()
+    bank = heights(SlopeTerrain(kind="slope", angle=20.0, direction=0.0, toe=5.0, height=2.0), xs, ys)
+    plane = sample_plane(HeightMap(grid, bank), height_function(PlaneTerrain(kind="plane", height=0.0)),
+                         BasePose(), 0.0, 1.45, 0.25)
+    points = fallback_attacks(plane, (8.0, float(plane.at(plane.current_max, 8.0))), r_near=3.5)
+    radii = np.array([p[0] for p in points])
+    np.testing.assert_allclose(radii, [7.6, 7.2, 6.8, 6.4])
+    ground = np.tan(np.radians(20.0)) * (radii - 5.0)
+    np.testing.assert_allclose([p[1] for p in points], ground, atol=0.02)
+    near_toe = fallback_attacks(plane, (6.4, float(plane.at(plane.current_max, 6.4))), r_near=3.5)
+    assert [round(p[0], 2) for p in near_toe] == [6.0]  # at 5.6 m the ground (0.22 m) is below the 0.25 m threshold

@@ -111,8 +111,11 @@ def test_measured_state_has_the_machine_files_noise(machine):
         b.advance(0.01)
         errors.append(b.state().q - b.ground_truth().state.q)
     errors = np.array(errors)
-    swing_sigma = math.degrees(errors[:, 0].std())
-    assert swing_sigma == pytest.approx(2.0, rel=0.15)  # swing encoder, 2 deg
+    # the swing encoder at rest: a fixed error (its once-per-turn nonlinearity, at most 0.25 deg, and half its
+    # 0.088 deg step) that does not average out, and a little noise (0.02 deg) on top
+    swing = np.degrees(errors[:, 0])
+    assert np.abs(swing).max() <= 0.25 + 0.088 / 2 + 4 * 0.02
+    assert swing.std() < 0.06
     assert 1e-4 < errors[:, 1:].std(axis=0).max() < 5e-3  # cylinder lengths from 0.1 deg IMUs: millimetres
     assert np.abs(b.state().pressures - b.ground_truth().state.pressures).max() < 10e5
 

@@ -9,8 +9,10 @@ Each failing check points at the exact item (``base_locations[2]``, ``roi.vertic
 * every point of the ROI (its outline, sampled every half metre, and a grid inside)
   can be worked from at least one base location — at the height of both the initial
   ground (to cut it) and the target (to grade it),
-* base locations lie in the site area, at least the machine's width apart, and not
-  with the crawler standing on the ROI,
+* base locations lie in the site area, no two at the same place, with the crawler's
+  footprint (and a working margin) off the ROI where it stands and all along the straight
+  drive from one base location to the next — one machine stands at them one at a time, so
+  lanes a bucket width apart along a face are fine,
 * the dump site is in the site area, off the ROI, and within reach of every base
   location at its release height,
 * the target needs no fill beyond the tip-grading threshold (earthcut only cuts),
@@ -35,6 +37,12 @@ from .schema import Mission, PolygonRoi
 
 #: spacing of the reach samples along the ROI outline and inside it [m]
 SAMPLE_SPACING = 0.5
+
+#: clearance kept between the crawler's footprint and the ROI [m]: the cut beyond the ROI's edge (the
+#: planner's region margin, where a face meets the ground with a batter) must not reach under the tracks
+FOOTPRINT_MARGIN = 1.0
+#: base locations closer than this are the same place twice [m]
+SAME_PLACE = 0.1
 
 #: largest site grid (rows x columns) a mission may ask for: 500 m x 500 m at 0.1 m
 MAX_SITE_CELLS = 25e6
@@ -63,7 +71,7 @@ class _Checker:
             return  # every other check samples the site: not at this size
         roi_ok = self.roi_shape()
         self.in_site_area()
-        self.base_spacing()
+        self.distinct_bases()
         if roi_ok:
             self.crawler_off_roi()
             if self.terrain_defined():
@@ -128,28 +136,51 @@ class _Checker:
 
     # ------------------------------------------------------------------ base locations
 
-    def base_spacing(self) -> None:
-        width = self.machine.width
+    def distinct_bases(self) -> None:
         for j, b in enumerate(self.bases):
             for i in range(j):
                 a = self.bases[i]
-                distance = math.hypot(b.x - a.x, b.y - a.y)
-                if distance < width:
-                    self.error(("base_locations", j),
-                               f"is {distance:.2f} m from base_locations[{i}]; base locations must be at least the "
-                               f"machine's width ({width:.2f} m) apart")
+                if math.hypot(b.x - a.x, b.y - a.y) < SAME_PLACE:
+                    self.error(("base_locations", j), f"is the same place as base_locations[{i}] ({a.x:g}, {a.y:g}); "
+                                                      f"list each base location once")
                     break
 
+    def footprint(self, x: float, y: float, yaw: float, step: float = 0.25) -> np.ndarray:
+        """Points covering the crawler's footprint (its outline and inside) at a pose, every ``step``."""
+        under = self.machine.spec.undercarriage
+        u = np.linspace(-under.length / 2, under.length / 2, max(int(math.ceil(under.length / step)), 1) + 1)
+        v = np.linspace(-under.width / 2, under.width / 2, max(int(math.ceil(under.width / step)), 1) + 1)
+        uu, vv = (a.ravel() for a in np.meshgrid(u, v))
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.column_stack([x + c * uu - s * vv, y + s * uu + c * vv])
+
+    def on_roi(self, points: np.ndarray) -> np.ndarray | None:
+        """The first of ``points`` within :data:`FOOTPRINT_MARGIN` of the ROI, or None."""
+        near = polygon.distances_to_polygon(points, self.polygon) < FOOTPRINT_MARGIN
+        hit = np.flatnonzero(near)
+        return points[hit[0]] if hit.size else None
+
     def crawler_off_roi(self) -> None:
-        half_width = self.machine.spec.undercarriage.width / 2
+        """The tracks stand clear of the ROI and of the cut at its edge, at each base location and on the way."""
         for i, b in enumerate(self.bases):
-            distance = polygon.distance_to_polygon(np.array([b.x, b.y]), self.polygon)
-            if distance < half_width:
-                where = "inside the region of interest" if distance == 0 else f"{distance:.2f} m from the region of " \
-                                                                              "interest"
+            hit = self.on_roi(self.footprint(b.x, b.y, b.yaw))
+            if hit is not None:
                 self.error(("base_locations", i),
-                           f"the crawler would stand on the region of interest (swing axis {where}; half the crawler "
-                           f"width is {half_width:.2f} m)")
+                           f"the crawler would stand on or next to the region of interest: its footprint reaches "
+                           f"({hit[0]:.2f}, {hit[1]:.2f}), within {FOOTPRINT_MARGIN:g} m of it (the cut at the ROI's "
+                           f"edge); move the base location away from the ROI")
+                continue
+            if i == 0:
+                continue
+            a = self.bases[i - 1]
+            distance = math.hypot(b.x - a.x, b.y - a.y)
+            for t in np.linspace(0.0, 1.0, max(int(math.ceil(distance / 0.5)), 1) + 1)[1:-1]:
+                hit = self.on_roi(self.footprint(a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), a.yaw))
+                if hit is not None:
+                    self.error(("base_locations", i),
+                               f"the drive from base_locations[{i - 1}] crosses the region of interest (the crawler "
+                               f"passes ({hit[0]:.2f}, {hit[1]:.2f})); add a base location to drive round it")
+                    break
 
     # ------------------------------------------------------------------ terrain
 

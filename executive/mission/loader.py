@@ -66,6 +66,8 @@ class LoadedMission:
     tree: NodeSpec
     tree_is_default: bool
     warnings: list[Located] = field(default_factory=list)
+    #: per base location, the ROI points its planner can finish (None: the planner cannot tell)
+    finishable: Any = None
 
     @property
     def name(self) -> str:
@@ -130,6 +132,14 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
         from .checks import check_mission  # noqa: PLC0415 - checks imports this module
 
         errors.extend(check_mission(spec, machine, located))
+    finish = None
+    if machine is not None and not errors and plugins.get("planning") is not None:
+        from .achievable import check_finishable  # noqa: PLC0415 - asks the planning plugin
+
+        planning = plugins["planning"]
+        found, finish = check_finishable(planning.cls(machine, planning.config), spec.target, roi_polygon(spec),
+                                         base_poses(spec), located)
+        errors.extend(found)
     if tree is not None and not errors:
         warnings.extend(_unchosen_plugins(tree, plugins, located, registry))
     if spec.inspection is not None and spec.plugins.inspection is None and is_default:
@@ -139,7 +149,7 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
     if errors:
         raise ConfigError(sorted(errors, key=lambda m: (m.file != str(path), m.file, m.line, m.column)))
     assert machine is not None and tree is not None and backend is not None
-    return LoadedMission(path, spec, machine, located, plugins, backend, tree, is_default, warnings)
+    return LoadedMission(path, spec, machine, located, plugins, backend, tree, is_default, warnings, finish)
 
 
 # ----------------------------------------------------------------------------- files

@@ -54,10 +54,16 @@ def grid_inside(v: np.ndarray, spacing: float) -> np.ndarray:
     return grid[contains(v, grid)]
 
 
+def distances_to_polygon(points: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Per point ``(N, 2)``: 0 inside, else the distance to the nearest edge."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    ab = np.roll(v, -1, axis=0) - v  # (M, 2)
+    rel = points[:, None, :] - v[None, :, :]  # (N, M, 2)
+    t = np.clip(np.einsum("nmi,mi->nm", rel, ab) / np.maximum(np.einsum("mi,mi->m", ab, ab), 1e-12), 0.0, 1.0)
+    gap = np.linalg.norm(rel - t[..., None] * ab[None], axis=-1).min(axis=1)
+    return np.where(contains(v, points), 0.0, gap)
+
+
 def distance_to_polygon(p: np.ndarray, v: np.ndarray) -> float:
     """0 inside, else the distance to the nearest edge."""
-    if contains(v, p[None, :])[0]:
-        return 0.0
-    ab = np.roll(v, -1, axis=0) - v
-    t = np.clip(np.einsum("ij,ij->i", p - v, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
-    return float(np.min(np.linalg.norm(p - (v + t[:, None] * ab), axis=1)))
+    return float(distances_to_polygon(np.asarray(p, dtype=float)[None, :], v)[0])

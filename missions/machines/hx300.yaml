@@ -73,17 +73,23 @@ hydraulics:
 bucket:
   width: 1.45
   capacity: 1.27            # SAE heaped
-  # inside of the shell at the reference pose, from the cutting edge round to the back
+  # inside of the shell at the reference pose, from the cutting edge round to the back: a flat
+  # bottom plate 0.55 m long at 42 deg to the pin-edge line, then the wrapper as one arc (radius
+  # 1.0 m) up to the back edge by the pin. [E] general-purpose bucket proportions: bottom plate
+  # 40-45 deg to the tip-radius line and 0.25-0.3 of the 1.97 m tip radius long; the mouth (edge
+  # to back edge) and the cross-section (0.82 m^2, 1.19 m^3 across the width) are those of the
+  # earlier outline, whose first segment (61 deg) was the wrapper's start, not a floor. See docs/machine.md.
   outline:
     - [8.850, 0.262]
-    - [9.021, 0.475]
-    - [9.093, 0.851]
-    - [9.009, 1.315]
-    - [8.806, 1.728]
-    - [8.557, 2.015]
-    - [8.288, 2.142]
+    - [9.034, 0.780]
+    - [9.091, 1.089]
+    - [9.049, 1.401]
+    - [8.912, 1.683]
+    - [8.694, 1.909]
+    - [8.417, 2.057]
     - [8.107, 2.110]
-  cutting_angle: [10, 60]   # deg between the tip's travel and the bucket bottom
+  cutting_angle: [10, 70]   # deg between the tip's travel and the bottom plate: at least the heel's clearance,
+                            # at most where the plate pushes soil ahead instead of cutting it [E]
   spill_angle: 30           # deg
 
 link_masses:
@@ -134,5 +140,7 @@ sensors:
     boom:   {link: boom,   xyz: [3.00, 0.00, 0.80]}
     stick:  {link: stick,  xyz: [1.00, 0.00, 0.20]}
     bucket: {link: bucket, xyz: [0.40, 0.00, 0.60]}
-  swing_encoder_noise: 2.0
+  # absolute encoder on the swing ring, zeroed at installation: the paper's "2 deg accuracy" is the
+  # uncalibrated bound; what is left is a repeatable once-per-turn error, the 12-bit step and a little noise [E]
+  swing_encoder: {resolution: 0.088, nonlinearity: 0.25, noise: 0.02}
   pressure_noise_bar: 2.0

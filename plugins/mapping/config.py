@@ -52,7 +52,7 @@ class KalmanGridConfig(PluginConfig):
         0.15, ge=0, description="body boxes are grown by this before rejecting points (ranging noise, model error) [m]")
     swing_noise_deg: float | None = Field(
         None, ge=0, le=20, description="1-sigma error of the measured swing angle the scans' poses carry [deg]; "
-                                       "default: the machine file's swing_encoder_noise")
+                                       "default: the machine file's swing encoder's error, 1 sigma")
     swing_sigmas: float = Field(
         3.0, ge=0, description="the crawler's boxes (which do not swing) are turned through this many sigma of the "
                                "swing error before rejecting the points of sensors that swing; 0: off")

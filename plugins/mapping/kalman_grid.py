@@ -136,7 +136,7 @@ class KalmanGridMapper(MappingPlugin):
         """
         cfg = self.config
         sigma = (np.radians(cfg.swing_noise_deg) if cfg.swing_noise_deg is not None
-                 else float(self.machine.spec.sensors.swing_encoder_noise))
+                 else self.machine.spec.sensors.swing_encoder.sigma)
         try:
             link = self.machine.mount(sensor).link  # type: ignore[union-attr]
         except (AttributeError, KeyError):

@@ -48,3 +48,13 @@ class PlanningPlugin(Plugin, abc.ABC):
         (site arrays) is where the cycle may remove soil (None: everywhere); outside it the
         ground counts as done, while the map there still counts for collisions.
         """
+
+    def finishable(self, target: TargetLike, base: BasePose, points: ArrayLike) -> NDArray[np.bool_] | None:
+        """Per site point ``(N, 2)``: whether this plugin can finish the target there from ``base``.
+
+        "Finish" is what the last cycles do — for a planner that grades, a tip-grading pose on
+        the target at the point. The mission checks use it to say, before a run, what part of the
+        ROI no base location can finish. None: the plugin cannot tell (no check is made).
+        """
+        return None
+

@@ -56,7 +56,7 @@ class PlannerConfig(PluginConfig):
                                                           "target [m]")
     preferred_depth: float = Field(0.4, gt=0.0, description="cut depth the drag length is planned with [m]")
     max_depth: float = Field(1.0, gt=0.0, description="deepest cut below the current ground [m]")
-    cutting_angle_nominal: degrees(gt=0, lt=90) = Field(30.0, description="preferred cutting angle [deg]")
+    cutting_angle_nominal: degrees(gt=0, lt=90) = Field(40.0, description="preferred cutting angle [deg]")
     cutting_angle_margin: degrees(ge=0, lt=20) = Field(2.0, description="kept inside the machine's cutting-angle "
                                                                         "range [deg]")
     penetration_angles: tuple[Degrees, ...] = Field((35.0, 45.0, 25.0, 55.0, 15.0, 5.0, -5.0),
@@ -82,10 +82,15 @@ class PlannerConfig(PluginConfig):
     power_weight: float = Field(0.15, ge=0.0, description="heuristic weight of the cylinder flow of a step")
 
     # ------------------------------------------------------------------ tip grading
-    grading_angles: tuple[Degrees, ...] = Field((50.0, 40.0, 55.0, 30.0, 20.0),
+    grading_angles: tuple[Degrees, ...] = Field((50.0, 40.0, 55.0, 30.0, 60.0, 20.0, 65.0, 15.0, 12.0),
                                               description="constant cutting angles tried, in order [deg]")
     grading_offset: float = Field(0.02, ge=0.0, le=0.1, description="tip height above the target while "
                                                                      "grading [m]")
+    toe_rounding: float = Field(0.25, ge=0.0, le=1.0, description="half width over which the grading line rounds "
+                                                                  "concave kinks of the target (a face's toe) [m]: "
+                                                                  "the bucket's bottom plate follows a concave bend "
+                                                                  "only if its radius is large enough; 0.25 m leaves "
+                                                                  "up to 6 cm in the corner of a 45 deg toe")
     entry_angle: degrees(gt=0, lt=90) = Field(25.0, description="descent of the entry ramp below horizontal "
                                                                 "[deg] (capped by the cutting angle)")
 

@@ -101,6 +101,19 @@ class ExcavationPlane:
         return float(gap.sum() * self.dr)
 
 
+def plane_points(base: BasePose, swing: float, width: float, dr: float, length: float, lateral_samples: int,
+                 arm_offset: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Bin centres ``r`` (n,), lateral offsets (m,) across the lane, and the site ``x``, ``y`` (n, m) of the samples."""
+    n = int(np.ceil(length / dr))
+    r = (np.arange(n) + 0.5) * dr
+    half = LANE_FRACTION * width / 2.0
+    lateral = np.linspace(-half, half, lateral_samples) if lateral_samples > 1 else np.zeros(1)
+    heading = base.yaw + swing
+    c, s = np.cos(heading), np.sin(heading)
+    y = lateral[None, :] + arm_offset
+    return r, lateral, base.x + c * r[:, None] - s * y, base.y + s * r[:, None] + c * y
+
+
 def sample_plane(current: HeightMap, target: HeightFunction, base: BasePose, swing: float, width: float,
                  threshold: float, dr: float = 0.04, length: float = 13.0, lateral_samples: int = 5,
                  arm_offset: float = 0.0, known: FloatArray | None = None,
@@ -116,15 +129,7 @@ def sample_plane(current: HeightMap, target: HeightFunction, base: BasePose, swi
     arm must clear, stay as they are), and inside it the target rises toward that ground at
     ``batter`` (:func:`battered`).
     """
-    n = int(np.ceil(length / dr))
-    r = (np.arange(n) + 0.5) * dr
-    half = LANE_FRACTION * width / 2.0
-    lateral = np.linspace(-half, half, lateral_samples) if lateral_samples > 1 else np.zeros(1)
-    heading = base.yaw + swing
-    c, s = np.cos(heading), np.sin(heading)
-    y = lateral[None, :] + arm_offset
-    x_site = base.x + c * r[:, None] - s * y
-    y_site = base.y + s * r[:, None] + c * y
+    r, lateral, x_site, y_site = plane_points(base, swing, width, dr, length, lateral_samples, arm_offset)
     heights = known if known is not None else known_heights(current)
     cur = current.grid.sample(heights, np.stack([x_site, y_site], axis=-1), fill=np.nan) - base.z
     finite = np.isfinite(cur)
@@ -148,6 +153,22 @@ def sample_plane(current: HeightMap, target: HeightFunction, base: BasePose, swi
         tgt_top = battered(r, tgt_top, top, ~inside.all(axis=1), batter)
     return ExcavationPlane(base=base, swing=float(swing), r=r, dr=dr, current=mean, current_max=top,
                            target=tgt_top, threshold=tgt_top + threshold, known=seen, lateral=lateral,
+                           arm_offset=arm_offset)
+
+
+def target_plane(target: HeightFunction, base: BasePose, swing: float, width: float, threshold: float,
+                 dr: float = 0.04, length: float = 13.0, lateral_samples: int = 5,
+                 arm_offset: float = 0.0) -> ExcavationPlane:
+    """The plane at ``swing`` on the target alone, the ground as normal digging leaves it: ``threshold`` above.
+
+    For questions asked before any ground is known (what can be finished from a base location).
+    """
+    r, lateral, x_site, y_site = plane_points(base, swing, width, dr, length, lateral_samples, arm_offset)
+    tgt = np.broadcast_to(np.asarray(target(x_site, y_site), dtype=float), x_site.shape) - base.z
+    top = np.max(tgt, axis=1)
+    ground = top + threshold
+    return ExcavationPlane(base=base, swing=float(swing), r=r, dr=dr, current=ground, current_max=ground,
+                           target=top, threshold=ground, known=np.isfinite(top), lateral=lateral,
                            arm_offset=arm_offset)
 
 

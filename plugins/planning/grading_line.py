@@ -10,7 +10,14 @@ the grading offset with its kinks rounded: the moving average of the target over
 the average sits ``ds * half_width / 4`` below the corner, so the rounded line stays on or
 above the target at a 45 deg crest (``ds = 1``); it is clipped to the target at steeper
 ones. A concave kink is rounded over half that width, so it is left at most
-``ds * half_width / 8`` of soil on top of the offset (1 cm at the toe of a 45 deg face).
+``ds * half_width / 8`` of soil on top of the offset (1 cm at the toe of a 45 deg face) —
+unless a wider ``toe`` rounding is asked for: a bucket whose bottom plate (length ``L``)
+trails the edge at cutting angle ``a`` follows a concave bend only if the bend's radius is
+at least about ``L cos^2 a / (2 sin a)`` (else the heel cuts into the face behind the toe:
+0.4 m at 30 deg for a 0.55 m plate), and a pass coming down a face could not go on round
+its toe onto the floor. Rounding over ``toe`` each side gives a radius of about
+``2 toe / ds`` and leaves ``ds * toe / 4`` in the corner (6 cm at a 45 deg toe with 0.25 m,
+9 cm at 55 deg).
 Smooth targets are unchanged.
 
 The average is evaluated continuously (the target interpolated between bin centres), so
@@ -43,42 +50,48 @@ def _mean(plane: ExcavationPlane, r: FloatArray, h: float) -> FloatArray:
     return plane.at(plane.target, r[..., None] + u).mean(axis=-1)
 
 
-def _heights(plane: ExcavationPlane, offset: float, r: FloatArray) -> FloatArray:
+def _heights(plane: ExcavationPlane, offset: float, r: FloatArray, toe: float = 0.0) -> FloatArray:
     """The rounded target plus ``offset`` at radii ``r``, never below the target.
 
     Of the averages over the full and over half the window, the lower: at a convex kink
     (a crest) that is the wide one, at a concave kink (a toe) the narrow one, which fills
-    the corner half as much.
+    the corner half as much. With ``toe`` > 0, concave kinks are rounded over that half
+    width instead (the higher of the two averages there; at a crest the wider average is
+    the lower one and changes nothing).
     """
     h = half_width(offset, plane)
     mean = np.minimum(_mean(plane, r, h), _mean(plane, r, 0.5 * h))
+    if toe > 0.5 * h:
+        mean = np.maximum(mean, _mean(plane, r, toe))
     return np.maximum(mean + offset, plane.at(plane.target, r))
 
 
-def grading_line(plane: ExcavationPlane, offset: float, r: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
+def grading_line(plane: ExcavationPlane, offset: float, r: ArrayLike | None = None,
+                 toe: float = 0.0) -> tuple[FloatArray, FloatArray]:
     """Heights of the grading line and the travel direction toward the cabin along it.
 
-    At radii ``r`` (default: the bin centres). Returns ``(z, travel)``: ``z`` the rounded
+    At radii ``r`` (default: the bin centres); ``toe``: half width [m] concave kinks are
+    rounded over (see :func:`toe_rounding`; 0: the grading offsets' half window). Returns ``(z, travel)``: ``z`` the rounded
     target plus ``offset``, never below the target; ``travel`` the absolute angle [rad]
     of motion toward the cabin along the line (from the line itself, a central
     difference a few millimetres wide, so that it is the direction the tip really moves).
     """
     r = plane.r if r is None else np.asarray(r, dtype=float)
     eps = plane.dr / (2 * _SAMPLES_PER_BIN)
-    z = _heights(plane, offset, r)
-    slope = (_heights(plane, offset, r + eps) - _heights(plane, offset, r - eps)) / (2.0 * eps)
+    z = _heights(plane, offset, r, toe)
+    slope = (_heights(plane, offset, r + eps, toe) - _heights(plane, offset, r - eps, toe)) / (2.0 * eps)
     return z, np.arctan2(-slope, -np.ones_like(slope))
 
 
 def bend_radii(plane: ExcavationPlane, offset: float, r: FloatArray, max_turn: float,
-               min_spacing: float = 0.0) -> FloatArray:
+               min_spacing: float = 0.0, toe: float = 0.0) -> FloatArray:
     """Radii ``r`` (ordered along the pass) with extra points where the line turns more than ``max_turn``.
 
     Between neighbouring radii whose travel directions differ by more than ``max_turn``
     [rad], evenly spaced points are inserted so that no step turns more than that, but none
     closer than ``min_spacing`` [m].
     """
-    _, travel = grading_line(plane, offset, r)
+    _, travel = grading_line(plane, offset, r, toe)
     turn = np.abs(np.diff(np.unwrap(travel)))
     a, b = r[:-1], r[1:]
     k = np.ceil(turn / max_turn).astype(np.intp) if max_turn > 0 else np.ones(len(turn), dtype=np.intp)

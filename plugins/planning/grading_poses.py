@@ -78,10 +78,10 @@ def through_bends(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
                    q: FloatArray, swing: float) -> FloatArray:
     """The pass's knots ``q`` at ``radii`` with knots added where the grading line bends (see
     :func:`.grading_line.bend_radii`), if all of them are feasible; else ``q`` unchanged."""
-    fine = bend_radii(plane, config.grading_offset, radii, BEND_TURN, BEND_SPACING)
+    fine = bend_radii(plane, config.grading_offset, radii, BEND_TURN, BEND_SPACING, config.toe_rounding)
     if len(fine) == len(radii):
         return q
-    z, travel = grading_line(plane, config.grading_offset, fine)
+    z, travel = grading_line(plane, config.grading_offset, fine, config.toe_rounding)
     q_fine, ok = feasible(arm, plane, config, fine, z, arm.bucket_angle_for(travel, alpha), swing)
     return q_fine if ok.all() else q
 

@@ -78,7 +78,8 @@ def soil_region(plane: ExcavationPlane, attack_r: float, r_near: float, dip: flo
     if idx.size == 0:
         return np.array([k])
     ground = plane.current[idx]
-    workable = (ground > plane.threshold[idx]) & (ground >= np.maximum.accumulate(ground) - dip)
+    excess = ground - plane.target[idx]  # soil depth over the target: down a rising face the ground drops, it does not
+    workable = (ground > plane.threshold[idx]) & (excess >= np.maximum.accumulate(excess) - dip)
     # the region ends where more than `gap` of unworkable bins follow one another
     window = max(int(round(gap / plane.dr)), 1) + 1
     end = len(idx)

@@ -42,9 +42,9 @@ from .astar import AStarResult, LatticeAStar
 from .base import PlanningPlugin, TargetLike
 from .collision import CollisionField, clear_footprint, filled_heights
 from .config import PlannerConfig
-from .excavation_plane import ExcavationPlane, Region, height_function, known_heights, sample_plane
+from .excavation_plane import ExcavationPlane, Region, height_function, known_heights, sample_plane, target_plane
 from .normal_digging import ProfileAttempt, attack_poses, make_search, plan_normal_digging
-from .profile_selection import lowered, select_profile
+from .profile_selection import fallback_attacks, lowered, select_profile, work_mask
 from .results import PHASES, CyclePlan, DiggingProfile, Outcome, PhasePath, ProfileKind, Selection
 from .swept_volume import apply_cut
 from .time_allocation import PumpLimits, acceleration_limits, allocate, with_ramps
@@ -52,6 +52,9 @@ from .tip_grading import UNREACHABLE_REST, plan_tip_grading
 from .waypoints import dump_poses, hover_pose, lift_pose, transit_pose
 
 FloatArray = NDArray[np.float64]
+
+#: swing step of the planes :meth:`ExcavationPlanner.finishable` checks points in [rad]
+FINISH_STEP = np.radians(0.5)
 
 
 class ExcavationPlanner(PlanningPlugin):
@@ -119,7 +122,7 @@ class ExcavationPlanner(PlanningPlugin):
 
         if selection.kind == ProfileKind.NORMAL:
             assert selection.attack is not None
-            attempt = plan_normal_digging(self.arm, plane, self.config, selection.attack, selection.r_near)
+            attempt = self.normal_cut(plane, selection.attack, selection.r_near)
             if attempt.profile is None:
                 fallback = grading()
                 if fallback.profile is not None:
@@ -127,6 +130,46 @@ class ExcavationPlanner(PlanningPlugin):
                                                             f"tip grading instead")
             return attempt
         return grading()
+
+    def finishable(self, target: TargetLike, base: BasePose, points: ArrayLike) -> NDArray[np.bool_]:
+        """Per site point: a tip-grading pose stands on the target there from ``base`` (the grading interval's test,
+        :func:`.profile_selection.work_mask`, in the plane through the point, every ``FINISH_STEP`` of swing)."""
+        c = self.config
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        d = points - np.array([base.x, base.y])
+        radius = np.hypot(d[:, 0], d[:, 1])
+        swing = np.round(wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - base.yaw) / FINISH_STEP) * FINISH_STEP
+        out = np.zeros(len(points), dtype=bool)
+        function = height_function(target)
+        for value in np.unique(swing):
+            plane = target_plane(function, base, float(value), self.arm.width, c.grading_threshold, c.plane_step,
+                                 c.plane_length, c.lateral_samples, self.machine.spec.arm_offset)
+            mask = work_mask(plane, self.reach, self.r_near, c.r_max, c.reach_margin, self.arm, c.grading_angles,
+                             (c.grading_threshold, c.entry_angle), c.grading_offset, c.toe_rounding)
+            here = swing == value
+            out[here] = mask[plane.bin_of(radius[here])] & (radius[here] <= plane.r[-1])
+        return out
+
+    def normal_cut(self, plane: ExcavationPlane, attack: tuple[float, float], r_near: float) -> ProfileAttempt:
+        """A normal-digging cut from the point of attack or, when none there fills the band, from nearer the cabin.
+
+        Down a face rising away from the machine, or at the edge of the workspace, the bucket
+        cannot always start a full cut at the far end of the stretch (it gets no cut, or only a
+        sliver); the points of :func:`.profile_selection.fallback_attacks` are tried then, and the
+        first cut in the band wins, else the largest valid one.
+        """
+        c = self.config
+        first = plan_normal_digging(self.arm, plane, c, attack, r_near)
+        best = first
+        for point in fallback_attacks(plane, attack, r_near):
+            if best.profile is not None and best.profile.in_band:
+                break
+            retry = plan_normal_digging(self.arm, plane, c, point, r_near)
+            if retry.profile is not None and (best.profile is None or retry.profile.in_band
+                                              or retry.profile.volume > best.profile.volume):
+                best = ProfileAttempt(retry.profile, f"attacked at r = {point[0]:.2f} m instead of "
+                                                     f"{attack[0]:.2f} m ({first.reason})")
+        return best
 
     def collision_field(self, heights: FloatArray, grid: GridSpec, base: BasePose, swing0: float) -> CollisionField:
         """The clearance field of filled ``heights`` on ``grid``, on the A* swing lattice anchored at ``swing0``."""
@@ -185,6 +228,8 @@ class ExcavationPlanner(PlanningPlugin):
         phases = tuple(self.allocate(q, i, f"phase {i + 1}: {name}") for i, (name, q) in enumerate(zip(PHASES, knots)))
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
         note = "" if profile.in_band else f" (volume {profile.volume:.2f} m^3 outside the band of the aim)"
+        if attempt.reason.startswith("attacked at"):
+            note += f"; {attempt.reason}"
         return CyclePlan(Outcome.OK, f"{selection.message}; expected {profile.volume:.2f} m^3{note}",
                          kind=profile.kind, selection=selection, profile=profile, phases=phases, paths=tuple(paths),
                          expected_volume=profile.volume, timings_ms=timings, plane=plane)

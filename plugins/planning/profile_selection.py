@@ -43,7 +43,7 @@ from .results import Outcome, ProfileKind, Selection
 
 def work_mask(plane: ExcavationPlane, reach: ReachTable, r_near: float, r_max: float | None,
               margin: float, arm: ArmModel | None = None, grading_angles: tuple[float, ...] = (),
-              ramp: tuple[float, float] = (0.0, 0.0), offset: float = 0.0) -> np.ndarray:
+              ramp: tuple[float, float] = (0.0, 0.0), offset: float = 0.0, toe: float = 0.0) -> np.ndarray:
     """Bins of the plane that can be worked from this base, between ``r_near`` and ``r_max``.
 
     The target point must be within reach, and — since tip grading finishes the surface —
@@ -51,7 +51,7 @@ def work_mask(plane: ExcavationPlane, reach: ReachTable, r_near: float, r_max: f
     target line's direction), when ``arm`` is given; ``ramp`` = (height, angle): a grading
     pass enters from ground that high above the target down a ramp at that angle to the
     line, so the ramp's start must be reachable in the same pose too. The tip stands on the
-    grading line (:mod:`.grading_line`, ``offset`` above the target).
+    grading line (:mod:`.grading_line`, ``offset`` above the target, concave kinks rounded over ``toe``).
     """
     far = reach.limits(plane.target)[1] - margin
     mask = (plane.r >= r_near) & np.isfinite(far) & (plane.r <= np.nan_to_num(far, nan=-1.0))
@@ -59,7 +59,7 @@ def work_mask(plane: ExcavationPlane, reach: ReachTable, r_near: float, r_max: f
         mask &= plane.r <= r_max
     if arm is not None and grading_angles and mask.any():
         bins = np.flatnonzero(mask)
-        line, travel = grading_line(plane, offset)
+        line, travel = grading_line(plane, offset, toe=toe)
         alpha = np.asarray(grading_angles, dtype=float)
         phi = arm.bucket_angle_for(travel[bins][:, None], alpha[None, :])
         r = np.broadcast_to(plane.r[bins][:, None], phi.shape)
@@ -103,7 +103,7 @@ def select_profile(plane: ExcavationPlane, reach: ReachTable, config: PlannerCon
                          f"at swing {np.degrees(plane.swing):.1f} deg")
     grade = _longest_run(dig & work_mask(plane, reach, r_near, config.r_max, config.reach_margin, arm,
                                          config.grading_angles, (config.grading_threshold, config.entry_angle),
-                                         config.grading_offset))
+                                         config.grading_offset, config.toe_rounding))
     r_lo, r_hi = float(plane.r[dig][0]), float(plane.r[dig][-1])
     g_lo, g_hi = (float(plane.r[grade][0]), float(plane.r[grade][-1])) if grade.any() else (np.nan, np.nan)
     unknown = 1.0 - float(plane.known[dig].mean())
@@ -192,3 +192,21 @@ def lowered(plane: ExcavationPlane, height: float) -> ExcavationPlane:
     """The plane with its threshold line ``height`` above the target (forced normal digging on ground the
     planner's threshold would leave to tip grading)."""
     return replace(plane, threshold=plane.target + height)
+
+
+def fallback_attacks(plane: ExcavationPlane, attack: tuple[float, float], r_near: float, step: float = 0.4,
+                     count: int = 4) -> list[tuple[float, float]]:
+    """Points of attack nearer the cabin on the same stretch, for when no cut starts at ``attack``.
+
+    Down a face that rises away from the machine the bucket cannot always open far enough
+    to start at the stretch's far end; attacking lower down (toward the toe) takes the soil
+    from below, and what stands above slides down or is attacked again in a later cycle.
+    Every ``step`` toward the cabin while the ground stays above the threshold, at most
+    ``count`` points, each on the highest ground across the bucket width there.
+    """
+    radii = attack[0] - step * np.arange(1, count + 1)
+    radii = radii[radii >= r_near]
+    above = plane.at(plane.current, radii) > plane.at(plane.threshold, radii)
+    stop = np.flatnonzero(~above)
+    radii = radii[:int(stop[0]) if stop.size else len(radii)]
+    return [(float(r), float(z)) for r, z in zip(radii, plane.at(plane.current_max, radii))]

@@ -23,7 +23,7 @@ reaches the bucket's limit; then the bucket curls out (constructed, the DFS of
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from earthcut.model.frames import wrap_angle
 
@@ -139,6 +139,41 @@ def curl_out(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, q_end
     return path if clear_of_ground(arm, plane, config, check).all() else None
 
 
+#: Tilt of the opening from straight up at which a bucket holds nothing any more [rad] ([E]: with its mouth
+#: 30 deg below horizontal the load has slid out of a general-purpose bucket).
+EMPTY_TILT = np.radians(120.0)
+#: Slope of the line beyond which soil poured onto it runs down to its toe [rad] ([E] loose soil stands at 30-40 deg).
+LOOSE_SLOPE = np.radians(30.0)
+#: How far below the ground the edge counts as cutting (a tilted bucket holds what it drags through soil) [m].
+IN_SOIL = 0.01
+
+
+def holding(arm: ArmModel, bucket_angle: ArrayLike, capacity: float) -> FloatArray:
+    """Soil [m^3] a bucket out of the soil holds at a posture: all of it within the spill angle, then linearly
+    less down to nothing at :data:`EMPTY_TILT` of the opening from straight up."""
+    tilt = np.arccos(np.clip(arm.opening_up(bucket_angle), -1.0, 1.0))
+    return capacity * np.clip((EMPTY_TILT - tilt) / (EMPTY_TILT - arm.spill_angle), 0.0, 1.0)
+
+
+def would_pour(arm: ArmModel, plane: ExcavationPlane, path: FloatArray, tip: FloatArray, volumes: FloatArray,
+               capacity: float, travel: FloatArray) -> NDArray[np.bool_]:
+    """Per knot of a pass: the bucket would pour out some of what it holds, and the soil would run away.
+
+    Out of the soil (the edge on ground already at the line, nothing to cut under it), with more
+    in it than it holds tilted as it is (:func:`holding`), where the line is a face steeper than
+    loose soil stands (:data:`LOOSE_SLOPE`): round the crest of a face the bucket turns down with
+    the line, and what it collected on the bench would fall down the face to its toe. (On a floor
+    what pours over the edge lands in front of it, where the pass collects it again.) The pass
+    ends before that (and curls out); the face gets a pass of its own. ``travel``: the line's
+    direction of travel per plane bin.
+    """
+    pose = arm.pose_of(path)
+    ground = plane.at(plane.current_max, tip[:, 0])
+    out_of_soil = tip[:, 1] >= ground - IN_SOIL
+    face = incline(travel[plane.bin_of(tip[:, 0])]) > LOOSE_SLOPE
+    return out_of_soil & face & (volumes > holding(arm, pose.bucket_angle, capacity))
+
+
 #: Soil above the "done" line (target + done tolerance) a pass must take to be worth a cycle [m^3].
 MIN_PROGRESS = 0.01
 
@@ -166,7 +201,7 @@ def plan_tip_grading(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfi
     if todo.size == 0:
         return ProfileAttempt(None, "nothing above the target to grade")
     # the tip follows the target raised by the grading offset, kinks rounded (see :mod:`.grading_line`)
-    line, line_travel = grading_line(plane, config.grading_offset)
+    line, line_travel = grading_line(plane, config.grading_offset, toe=config.toe_rounding)
     r, t, travel = plane.r[bins], line[bins], line_travel[bins]
     lead = int(round(0.2 / plane.dr))
     first = min(int(np.searchsorted(bins, todo[-1])) + lead, len(bins) - 1)  # index into bins
@@ -217,6 +252,14 @@ def plan_tip_grading(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfi
     volumes = removed_area(plane.current, envelopes, plane.dr) * arm.width
     over = np.flatnonzero(volumes > v_hi * 0.97)
     end = int(over[0]) if over.size else len(path)
+    pours = np.flatnonzero(would_pour(arm, plane, path, tip, volumes, capacity, line_travel))
+    if pours.size and pours[0] > n_ramp + 2:
+        # back to where the line is straight: the curl-out cannot start half-way round the crest
+        heading = np.unwrap(line_travel[plane.bin_of(tip[:, 0])])
+        j = int(pours[0])
+        while j > n_ramp + 2 and abs(heading[j - 1] - heading[j - 2]) > 1e-4:
+            j -= 1
+        end = min(end, j)
     # curl out from the end of the pass (constructed; the DFS if that fails), backing off along the pass
     reason = ""
     for back in (0, 10, 25):

@@ -18,4 +18,4 @@ plugins:
   planning: dfs_astar
   mpc: osqp
 backend: {kind: sim}
-# expect: crawler_on_roi.yaml:14:5: base_locations[1]: the crawler would stand on the region of interest (swing axis 1.00 m f
+# expect: crawler_on_roi.yaml:14:5: base_locations[1]: the crawler would stand on or next to the region of interest

@@ -10,12 +10,12 @@ tolerances:
   tip_grading_threshold: 0.30
   final: 0.10
 base_locations:
-  - {x: 0.0, y: 0.0}
-  - {x: 0.0, y: 2.5}
+  - {x: 7.0, y: -5.0, yaw: 90}
+  - {x: 7.0, y: 5.0, yaw: 90}
 dump_site: {x: 2.0, y: -5.0, release_height: 1.5}
 plugins:
   mapping: kalman_grid
   planning: dfs_astar
   mpc: osqp
 backend: {kind: sim}
-# expect: bases_too_close.yaml:14:5: base_locations[1]: is 2.50 m from base_locations[0]; base locations must be at least the 
+# expect: drive_crosses_roi.yaml:14:5: base_locations[1]: the drive from base_locations[0] crosses the region of interest

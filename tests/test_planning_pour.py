@@ -1,0 +1,49 @@
+"""A grading pass does not carry its soil over a crest and pour it down the face below.
+
+Round the crest of a face the bucket turns down with the grading line; out of the soil, its
+opening tilted past the spill angle, it pours out what it collected on the bench, and the soil
+runs down the face to its toe (the simulator showed 15-30 cm mounds at the toes of finished
+lanes). So a pass that collected soil on a bench ends there, unless it is still cutting on the
+way down (soil on the face too: the bucket drags it along and holds it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from earthcut.model import BasePose, GridSpec
+from earthcut.model.grid import HeightMap
+from earthcut.model.terrain import SlopeTerrain, heights
+from earthcut.plugins.planning import ProfileKind
+from earthcut.plugins.planning.planner import ExcavationPlanner
+
+TARGET = SlopeTerrain(kind="slope", angle=45.0, direction=0.0, toe=6.5, height=1.5)  # crest at 8.0 m
+GRID = GridSpec.covering((-4.0, 14.0), (-4.0, 4.0), 0.1)
+
+
+@pytest.fixture(scope="module")
+def planner(machine):
+    return ExcavationPlanner(machine)
+
+
+def grading_pass(machine, planner, soil_on: str):
+    xs, ys = GRID.centres()
+    target = heights(TARGET, xs, ys)
+    extra = np.where(xs > 8.1, 0.15, 0.0) if soil_on == "bench" else np.full(xs.shape, 0.15)
+    start = machine.kinematics.ik_one(6.0, 4.0, np.radians(-160.0), np.pi / 2)
+    plan = planner.plan_cycle(HeightMap(GRID, target + extra), TARGET, BasePose(), 0.0, start, (0.0, 6.5),
+                              kind=ProfileKind.TIP_GRADING)
+    assert plan.ok and plan.kind == ProfileKind.TIP_GRADING, plan.message
+    return plan.profile.tip[plan.profile.grading]
+
+
+def test_soil_collected_on_the_bench_is_not_carried_down_the_face(machine, planner):
+    tip = grading_pass(machine, planner, "bench")
+    assert tip[:, 0].min() >= 8.0 - 0.1  # the pass ends at the crest
+    assert np.all(tip[:, 1] >= 1.5 - 0.01)
+
+
+def test_a_pass_still_cutting_goes_on_down_the_face(machine, planner):
+    tip = grading_pass(machine, planner, "everywhere")
+    assert tip[:, 0].min() < 6.5  # over the crest, down the face, round the toe onto the floor
