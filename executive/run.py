@@ -128,9 +128,23 @@ def _results(report: RunReport, mission: LoadedMission, backend: Any, mapper: An
         setattr(report, name, value)
 
 
+def _seed(mission: LoadedMission, emulated: bool) -> None:
+    seed_blackboard(mission)
+    if emulated and mission.spec.calibration.allow_nominal is None:  # the emulated sensors sit where the file says
+        settings = py_trees.blackboard.Blackboard.storage[keys.CALIBRATION]
+        py_trees.blackboard.Blackboard.set(keys.CALIBRATION, settings.model_copy(update={"allow_nominal": True}))
+
+
 def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path | None = None, seed: int = 0,
-                allow_unbuilt: bool = False, handle_signals: bool = True, progress_display: bool | None = None) -> int:
-    """Run a mission file; returns the exit status (see :mod:`earthcut.executive.cli`)."""
+                allow_unbuilt: bool = False, handle_signals: bool = True, progress_display: bool | None = None,
+                emulate: str | None = None, time_scale: float = 1.0) -> int:
+    """Run a mission file; returns the exit status (see :mod:`earthcut.executive.cli`).
+
+    ``emulate``: the ``can`` backend against the mission's machine emulated by ``earthcut
+    emulate`` — ``"spawn"`` started here as a child process, ``"attach"`` one started by hand
+    on its default ports — whose sensors are mounted as the machine file says (nominal
+    extrinsics allowed unless the mission says otherwise); ``time_scale`` as the emulator's.
+    """
     mission = load_mission(path)
     print_messages(mission.warnings)
     py_trees.blackboard.Blackboard.clear()  # one mission per blackboard (the store is process-wide)
@@ -141,6 +155,9 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
     plugins, missing = _plugins_needed(mission, built, allow_unbuilt)
     if backend_problem:
         missing.insert(0, backend_problem)
+    if emulate and backend_selection is not None and backend_selection.name != "can":
+        missing.insert(0, f"--emulate/--emulator emulate a machine for the can backend, not for "
+                          f"{backend_selection.name!r} (add --backend can)")
     backend_label = backend_selection.name if backend_selection else (backend_name or mission.backend.name)
 
     if built.unbuilt:
@@ -160,8 +177,32 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
         return EXIT_NOT_RUNNABLE
 
     assert backend_selection is not None
+    emulator = None
+    if emulate:
+        from .emulate import EmulatorProcess, attached_config
+
+        if emulate == "spawn":
+            emulator = EmulatorProcess(mission.path, seed, time_scale=time_scale)
+        update = emulator.backend_config() if emulator is not None else attached_config(time_scale)
+        backend_selection = Selection("backends", backend_selection.name,
+                                      backend_selection.config.model_copy(update=update), backend_selection.cls)
+    try:
+        return _run_on(mission, built, backend_selection, plugins, context, out, seed, backend_label,
+                       handle_signals, progress_display, emulated=emulate is not None)
+    finally:
+        if emulator is not None:
+            emulator.stop()
+
+
+def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selection, plugins: dict[str, Selection],
+            context: MissionContext, out: Path, seed: int, backend_label: str, handle_signals: bool,
+            progress_display: bool | None, emulated: bool) -> int:
+    """The run itself, once everything it needs is there."""
     instances: dict[str, Any] = {family: s.cls(mission.machine, s.config) for family, s in plugins.items()}
     backend = backend_selection.cls(mission.machine, site_setup(mission), backend_selection.config, seed)
+    log_frames_to = getattr(backend, "log_frames_to", None)
+    if callable(log_frames_to):  # a bus backend logs every frame beside the report
+        log_frames_to(out)
     context.bind(backend, instances)
     settings = RunSettings(mission.spec.executive.tick_rate_hz, mission.spec.executive.max_duration_s)
     report = _report(mission, "error", "", backend_label, seed, built, [])
@@ -175,10 +216,14 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
 
     try:
         outcome = run_tree(built.root, backend, settings, handle_signals=handle_signals,
-                           before_first_tick=lambda: seed_blackboard(mission), after_tick=after_tick)
+                           before_first_tick=lambda: _seed(mission, emulated), after_tick=after_tick)
     finally:
         progress.close()
     _fill(report, outcome)
+    neutral_after_ms = getattr(backend, "neutral_after_ms", None)
+    if callable(neutral_after_ms):  # a backend that knows when the valves were confirmed neutral
+        for entry, ms in zip(report.faults, neutral_after_ms()):
+            entry["neutral_after_ms"] = ms
     _results(report, mission, backend, mapper, context, truth, out)
     close = getattr(backend, "close", None)
     if close is not None:

@@ -17,7 +17,7 @@ from earthcut.executive.registry import Registry, using
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"
-COMMANDS = ["validate", "schema", "tree", "plugins", "run", "bench", "sim-demo", "urdf"]
+COMMANDS = ["validate", "schema", "tree", "plugins", "run", "emulate", "bench", "sim-demo", "urdf"]
 
 
 @pytest.fixture(autouse=True)
@@ -180,6 +180,13 @@ def test_run_a_tree_of_built_leaves(capsys, fakes, tmp_path):
     assert any(h["node"] == "Job" and h["new"] == "SUCCESS" for h in report["history"])
     assert FakeBackend.instances[0].seed == 4 and FakeBackend.instances[0].calls[-1] == "stop"
     assert "quick: success" in stdout
+
+
+def test_run_emulate_needs_the_can_backend(capsys, fakes, tmp_path):
+    out = tmp_path / "run"
+    rc, _, err = run_cli(capsys, "run", str(mission_with_tree(tmp_path, WORKING_TREE)), "--out", str(out), "--emulate")
+    assert rc == 3 and "--emulate" in err and "--backend can" in err
+    assert read_report(out)["status"] == "not_run" and not FakeBackend.instances
 
 
 UNBUILT_TREE = """

@@ -6,7 +6,8 @@ One control step (100 Hz by default) does, in order:
 2. the crawler's pose, when it is driving between base locations;
 3. the loads on the bucket — digging resistance (:mod:`.earthmoving`) at the edge's
    depth and speed, bedrock contact, the weight of the soil carried (:mod:`.loads`);
-4. valves, pump and end stops (:mod:`.hydraulics_sim`) -> joint velocity motors with
+4. valves (velocity references, or pilot pressures from :meth:`SimBackend.command_pilot`),
+   pump and end stops (:mod:`.hydraulics_sim`, :mod:`.valves`) -> joint velocity motors with
    relief-pressure force limits; one PyBullet step (:mod:`.world`);
 5. pressures from the motor torques; the soil the edge swept, what the bucket holds
    and spills, what lands (:mod:`.soil`); every ``1/repose_rate`` s a few
@@ -24,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -112,7 +113,7 @@ class SimBackend(Backend):
 
         # -- machine
         self.world = ArmWorld(machine, site.start, self.dt, config.physics_substeps)
-        self.actuators = ActuatorModel(machine, self.dt)
+        self.actuators = ActuatorModel(machine, self.dt, config.valves.parameters())
         self.loads = LoadModel(machine, self.soil_params)
         self.proprio = Proprioception(machine, self._rng_proprio, config.noise_scale)
         self.collision = None
@@ -142,6 +143,7 @@ class SimBackend(Backend):
         self._estopped = False
         self._faults: list[Fault] = []
         self._command: ActuatorCommand | None = None
+        self._pilot: FloatArray | None = None  # (4, 2) bar, in force from a valve controller (pilot mode)
         self._base = site.start
         self._drive: DrivePlan | None = None
         self._scans: list[LidarScan] = []
@@ -186,6 +188,8 @@ class SimBackend(Backend):
     def stop(self) -> None:
         try:
             self._command = None
+            if self._pilot is not None:
+                self._pilot = np.zeros((4, 2))
             self._drive = None  # the travel motors are valves too: the crawler halts where it is
             self.actuators.reset()
             self._sensing = False
@@ -219,16 +223,50 @@ class SimBackend(Backend):
         return scans
 
     def capture_stereo(self) -> StereoPair | None:
-        if self.camera is None or not self._sensing:
+        if not self._stereo_due():
             return None
-        now = self.now()
-        if now - self._last_stereo < 1.0 / self.camera.rate - 1e-9:
-            return None
-        self._last_stereo = now
+        assert self.camera is not None
         true_pose = self._sensor_pose("stereo_camera", "true")
         left, right = self.camera.render(self.terrain, true_pose, self._rng_camera, self._boxes(), self.cfg.noise_scale)
+        return self._stereo_pair(left, right)
+
+    def stereo_snapshot(self) -> Callable[[], StereoPair] | None:
+        """A stereo pair taken now and rendered later: ``capture_stereo`` for a machine that must not pause.
+
+        The ground, the camera's pose and the machine's boxes are copied now; the returned
+        function renders from the copies (on another thread, say) while the simulation goes
+        on. Its noise comes from a stream drawn off the camera's, so ``capture_stereo``'s
+        results are unchanged.
+        """
+        if not self._stereo_due():
+            return None
+        assert self.camera is not None
+        camera, t = self.camera, self.terrain
+        ground = Terrain(t.grid, t.heights, t.rock, t.loose)
+        true_pose, boxes, noise = self._sensor_pose("stereo_camera", "true"), self._boxes(), self.cfg.noise_scale
+        rng = np.random.default_rng(int(self._rng_camera.integers(2**63)))
+        pair = self._stereo_pair(np.empty(0, np.uint8), np.empty(0, np.uint8))
+
+        def render() -> StereoPair:
+            left, right = camera.render(ground, true_pose, rng, boxes, noise)
+            return dataclasses.replace(pair, left=left, right=right)
+
+        return render
+
+    def _stereo_due(self) -> bool:
+        """Whether the camera can take a pair now (enabled, sensing, its rate); if so, now is its last time."""
+        if self.camera is None or not self._sensing:
+            return False
+        now = self.now()
+        if now - self._last_stereo < 1.0 / self.camera.rate - 1e-9:
+            return False
+        self._last_stereo = now
+        return True
+
+    def _stereo_pair(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> StereoPair:
+        assert self.camera is not None
         prior = self._sensor_pose("stereo_camera", "measured")
-        return StereoPair(time=now, left=left, right=right, intrinsics=self.camera.intrinsics,
+        return StereoPair(time=self.now(), left=left, right=right, intrinsics=self.camera.intrinsics,
                           baseline=self.camera.baseline, pose_prior=prior, q=self._measured.q.copy())
 
     # ================================================================ acting
@@ -242,6 +280,32 @@ class SimBackend(Backend):
         if self._estopped:
             return
         self._command = ActuatorCommand(command.time, velocities.copy(), command.hold)
+
+    def command_pilot(self, pressures: FloatArray | None) -> None:
+        """Pilot pressures ``(4, 2)`` [bar] (port A extends, B retracts) in force from now on: the input of a
+        valve controller (the CAN emulator). ``None`` goes back to velocity references (:meth:`command`).
+
+        Nothing here expires: holding, timing out and checking are the controller's job.
+        """
+        if pressures is None:
+            self._pilot = None
+            return
+        pilot = np.asarray(pressures, dtype=float)
+        if pilot.shape != (4, 2) or not np.all(np.isfinite(pilot)):
+            self._fault(FAULT_BAD_COMMAND, "valves", f"rejected malformed pilot pressures {pressures!r}",
+                        FaultSeverity.WARNING)
+            return
+        self._pilot = pilot.copy()
+
+    def halt_travel(self) -> None:
+        """Stop the crawler where it is (its travel valves to neutral), the arm unaffected."""
+        self._drive = None
+        self._measured = dataclasses.replace(self._measured, moving_base=False)
+
+    @property
+    def pilot(self) -> FloatArray:
+        """Pilot pressures the spools saw in the last step (4, 2) [bar]."""
+        return self.actuators.valves.pilot.copy()
 
     def drive_base(self, target: BasePose) -> None:
         if self._estopped:
@@ -405,7 +469,11 @@ class SimBackend(Backend):
         load = self.loads.loads(self._frame, tip_velocity, depth, self.soil.bucket, dt=dt)
 
         # valves, pump, motors, physics
-        u = self.actuators.step(u_cmd, q, self._pressures)
+        if self._pilot is not None:
+            pilot = np.zeros((4, 2)) if self._estopped else self._pilot
+            u = self.actuators.step_pilot(pilot, q, self._pressures)
+        else:
+            u = self.actuators.step(u_cmd, q, self._pressures)
         rates = np.concatenate([u[:1], u[1:] / self._arms])
         # never step past a stroke end: near the bucket linkage's dead points dl/dtheta is small
         theta = self._theta[1:]

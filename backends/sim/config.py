@@ -16,6 +16,10 @@ from earthcut.backends.base import BackendConfig
 from earthcut.model.units import degrees
 
 from .soil_presets import SoilParameters, preset
+from .valves import ValveParameters
+
+_VALVES = ValveParameters()
+Four = tuple[float, float, float, float]
 
 PresetName = Literal["sandy_loam", "loam", "clay_loam"]
 
@@ -45,6 +49,19 @@ class CameraSettings(_Section):
         4, description="exact surface intersections every this many pixels, interpolated in between")
     texel: Annotated[float, Field(gt=0.0005, le=0.05)] = Field(0.003, description="soil texture detail [m]")
     pixel_noise: Annotated[float, Field(ge=0, le=20)] = Field(1.5, description="1-sigma image noise [grey levels]")
+
+
+class ValveSettings(_Section):
+    """The main valves' spools, per actuator (swing, boom, stick, bucket); defaults and sources in :mod:`.valves`."""
+
+    deadband_extend: Four = Field(_VALVES.deadband_extend, description="crack pressure of the extend port [bar]")
+    deadband_retract: Four = Field(_VALVES.deadband_retract, description="crack pressure of the retract port [bar]")
+    full_bar: Four = Field(_VALVES.full_bar, description="pilot pressure at full opening [bar]")
+    hysteresis_bar: Four = Field(_VALVES.hysteresis_bar, description="total width of the hysteresis band [bar]")
+    metering_exponent: Four = Field(_VALVES.metering_exponent, description="opening = share ** exponent")
+
+    def parameters(self) -> ValveParameters:
+        return ValveParameters(**self.model_dump())
 
 
 class SimConfig(BackendConfig):
@@ -89,6 +106,7 @@ class SimConfig(BackendConfig):
         1.0, description="multiplier on every sensor noise of the machine file (0: exact sensors)")
     scan_pose: Literal["measured", "true"] = Field(
         "measured", description="LiDAR scan poses from the measured (noisy) or the true configuration")
+    valves: ValveSettings = Field(default_factory=ValveSettings)
     valve_pressure_drop_bar: Annotated[float, Field(ge=0, le=100)] = Field(
         15.0, description="supply-side pressure drop across a fully open valve [bar]")
     noise_seed: int | None = Field(None, description="seed of the sensor noise (default: the run's seed)")

@@ -6,8 +6,12 @@ Each control step (100 Hz) the velocity references go through, in the order oil 
    is cut, and within ``CUSHION`` of the stop the speed is ramped down (end cushions).
    The same limit is applied again to what the pump delivers (below), since the
    lagged spool may still hold a demand from before the stop was reached.
-2. **Valve** — the spool opens with a first-order lag (the machine file's
-   ``valve_time_constant``).
+2. **Valve** — pilot pressures move each spool (deadband, hysteresis, metering curve and
+   the first-order lag of the machine file's ``valve_time_constant``; :mod:`.valves`).
+   Velocity references (:meth:`ActuatorModel.step`) are first scaled down together to the
+   rated speeds and turned into pilot pressures by the valves' nominal inverse; pilot
+   pressures from a valve controller (:meth:`ActuatorModel.step_pilot`, the CAN emulator)
+   go to the spools as they are.
 3. **Pump** — :meth:`HydraulicModel.saturate` scales all demands down together when
    they exceed the velocity limits, the pump flow or the engine's hydraulic power at
    the current pressures (a load-sensing pump with power control).
@@ -28,6 +32,8 @@ from numpy.typing import NDArray
 
 from earthcut.model.machine import Machine
 
+from .valves import ValveBank, ValveParameters
+
 FloatArray = NDArray[np.float64]
 
 #: length over which a cylinder's speed ramps down into its end stop [m]
@@ -39,24 +45,28 @@ CUSHION_FLOOR = 0.05
 class ActuatorModel:
     """Valve lag, end stops, pump saturation and swing acceleration of one machine."""
 
-    def __init__(self, machine: Machine, dt: float):
+    def __init__(self, machine: Machine, dt: float, valves: ValveParameters | None = None):
         self.hyd = machine.hydraulics
         self.length_min = machine.length_min
         self.length_max = machine.length_max
         self.dt = dt
-        self.alpha = 1.0 - math.exp(-dt / self.hyd.time_constant)
         # the machine file gives it in deg/s^2 (like every angle there); the joint rates are rad/s
         self.swing_accel = math.radians(machine.spec.swing.max_acceleration)  # rad/s^2
         hyd = self.hyd
         p, pt = hyd.relief_pressure, hyd.tank_pressure
         self._push = p * hyd.extend_area - pt * hyd.retract_area  # loaded side at relief, other at tank
         self._pull = p * hyd.retract_area - pt * hyd.extend_area
-        self.spool = np.zeros(4)  # lagged valve opening, as a velocity [rad/s, m/s]
+        self.valves = ValveBank(hyd.velocity_max, dt, hyd.time_constant, valves or ValveParameters())
         self.output = np.zeros(4)  # what the actuators are driven at
         self.scale = 1.0  # last saturation factor (1: none)
 
+    @property
+    def spool(self) -> FloatArray:
+        """The valves' present opening, as a velocity demand [rad/s, m/s]."""
+        return self.valves.demand
+
     def reset(self) -> None:
-        self.spool[:] = 0.0
+        self.valves.reset()
         self.output[:] = 0.0
         self.scale = 1.0
 
@@ -75,10 +85,18 @@ class ActuatorModel:
         return u
 
     def step(self, command: FloatArray, q: FloatArray, pressures: FloatArray) -> FloatArray:
-        """Actuator velocities for this step from the references and the current pressures."""
+        """Actuator velocities for this step from velocity references and the current pressures."""
         target = self.end_stop_limit(q, command)
-        self.spool += (target - self.spool) * self.alpha
-        u, scale = self.hyd.saturate(self.spool, pressures)
+        vmax = self.hyd.velocity_max
+        over = float(np.max(np.abs(target) / vmax))
+        if over > 1.0:  # all functions slowed alike, as the pump would
+            target = target / over
+        return self.step_pilot(self.valves.pilot_for(target), q, pressures)
+
+    def step_pilot(self, pilot: FloatArray, q: FloatArray, pressures: FloatArray) -> FloatArray:
+        """Actuator velocities for this step from pilot pressures ``(4, 2)`` [bar] and the current pressures."""
+        demand = self.valves.step(pilot)
+        u, scale = self.hyd.saturate(demand, pressures)
         self.scale = float(scale)
         u = self.end_stop_limit(q, u)
         limit = self.swing_accel * self.dt

@@ -17,4 +17,4 @@ plugins:
   planning: dfs_astar
   mpc: osqp
 backend: {kind: simulator}
-# expect: unknown_backend.yaml:19:17: backend.kind: unknown backend 'simulator'; installed: fake, sim
+# expect: unknown_backend.yaml:19:17: backend.kind: unknown backend 'simulator'; installed: can, fake, sim
