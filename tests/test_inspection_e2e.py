@@ -25,7 +25,7 @@ pytestmark = pytest.mark.slow
 def report(tmp_path_factory):
     text = (MISSIONS / "slope45.yaml").read_text()
     for old, new in (("machine: machines/hx300.yaml", f"machine: {MISSIONS}/machines/hx300.yaml"),
-                     ("    base: {kind: slope, angle: 40, direction: 0, toe: 4.2, height: 3.5}",
+                     ("    base: {kind: slope, angle: 40, direction: 0, toe: 4.2, height: 2.4}",
                       "    base: {kind: slope, angle: 45, direction: 0, toe: 5.5, height: 1.5}"),
                      ("    amplitude: 0.05          # m, loose soil and gravel", "    amplitude: 0.02")):
         assert old in text
@@ -40,11 +40,12 @@ def report(tmp_path_factory):
 def test_each_base_location_inspects_its_share_and_the_face_is_seen_to_half_a_centimetre(report):
     assert report["status"] == "success", (report["reason"], report["stopped_at"])
     inspections = report["inspection"]["list"]
-    assert [(e["base_index"], e["status"]) for e in inspections] == [(0, "skipped"), (1, "success"),
-                                                                    (2, "skipped")]
-    middle = inspections[1]
-    assert middle["pairs"] == 12 and middle["passed"] is True
-    truth = middle["against_truth"]
-    assert truth["coverage"] >= 0.95 and truth["median_abs_m"] <= 0.005
-    assert middle["area_m2"] == pytest.approx(10.5, abs=0.3)  # the whole 3.5 m x 3 m ROI
+    assert [(e["base_index"], e["status"]) for e in inspections] == [(0, "success"), (1, "success"),
+                                                                    (2, "success")]
+    for entry in inspections:  # each lane of the face, from the base location in front of it
+        assert entry["pairs"] == 12 and entry["passed"] is True
+        truth = entry["against_truth"]
+        assert truth["coverage"] >= 0.93 and truth["median_abs_m"] <= 0.005  # measured: 94-97 %, 2.9-3.1 mm
+    areas = [entry["area_m2"] for entry in inspections]
+    assert sum(areas) == pytest.approx(10.5, abs=0.5)  # together the whole 3.5 m x 3 m ROI
     assert report["inspection"]["passed"] is True

@@ -1,11 +1,13 @@
 """No ghost cells beside the crawler: the mapper fed by the simulator on the quick mission's site.
 
 The scans' poses are the *measured* ones (the sim's default ``scan_pose``), whose swing
-carries the encoder's 2 deg noise. The crawler does not swing, so the LiDARs' hits on
-it land up to ~30 cm (3 sigma at its corners) outside its box; with only the 15 cm body
-margin they made ~1 m high cells beside the tracks. The mapper turns the crawler's box
-through the swing's uncertainty (``swing_sigmas``); ``swing_sigmas=0`` is the old
-behaviour, run beside it on the same scans to show the test can fail. Known answer:
+carries the encoder's error. With a poor encoder — 2 deg of noise on every reading, as the
+sim modelled the paper's "2 deg accuracy" until the encoder was modelled as one is — the
+crawler, which does not swing, gets the LiDARs' hits up to ~30 cm (3 sigma at its corners)
+outside its box; with only the 15 cm body margin they made ~1 m high cells beside the
+tracks. The mapper turns the crawler's box through the swing's uncertainty
+(``swing_sigmas``); ``swing_sigmas=0`` is the old behaviour, run beside it on the same scans
+to show the test can fail. This machine's encoder is that poor one on purpose. Known answer:
 the simulator's true terrain.
 """
 
@@ -20,6 +22,8 @@ from earthcut.backends.sim.backend import SimBackend
 from earthcut.executive.mission import load_mission
 from earthcut.executive.mission.runtime import site_setup
 from earthcut.model.grid import HeightMap
+from earthcut.model.machine import Machine
+from earthcut.model.machine_file import SwingEncoder
 from earthcut.model.messages import ActuatorCommand
 from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
 
@@ -31,8 +35,16 @@ SWING_RATE = 0.3  # rad/s
 NEAR = 1.5  # m from the crawler's footprint
 
 
+def noisy_encoder(machine: Machine) -> Machine:
+    """The machine with a swing encoder that reads with 2 deg of fresh noise every time."""
+    sensors = machine.spec.sensors.model_copy(
+        update={"swing_encoder": SwingEncoder(resolution=0.0, nonlinearity=0.0, noise=2.0)})
+    return Machine(machine.spec.model_copy(update={"sensors": sensors}), machine.source)
+
+
 @pytest.fixture(scope="module")
 def run(machine):
+    machine = noisy_encoder(machine)
     mission = load_mission(QUICK)
     backend = SimBackend(machine, site_setup(mission), None, seed=1)
     config = mission.plugins["mapping"].config  # the site's extent, filled by the loader
