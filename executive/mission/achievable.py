@@ -29,7 +29,8 @@ from . import polygon
 SPACING = 0.25
 #: base-location shifts along the heading tried for the advice [m]
 SHIFTS = np.concatenate([np.arange(0.25, 3.01, 0.25), -np.arange(0.25, 2.01, 0.25)])
-#: share of the ROI points that may stay unfinished before the mission is refused (single stray corner cells)
+#: share of the ROI points that may stay unfinished before the mission is refused (none: a part the planner cannot
+#: finish would keep the tree digging there until its cycle limit)
 ALLOWED = 0.0
 
 
@@ -86,7 +87,7 @@ def unfinished_message(planner, target, bases: list[BasePose], result: Finishabl
     shift, moved = advice
     direction = "farther back" if shift > 0 else "closer"
     return (f"{where}; base_locations[{nearest}] would finish it standing {abs(shift):.2f} m {direction} along its "
-            f"heading, at ({moved.x:.2f}, {moved.y:.2f}) (the points then {distance.min() + shift:.1f} to "
+            f"heading, at ({moved.x:.2f}, {moved.y:.2f}) (the points then about {distance.min() + shift:.1f} to "
             f"{distance.max() + shift:.1f} m from the swing axis)")
 
 
