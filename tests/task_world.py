@@ -41,6 +41,7 @@ class SoilLevel:
     landslip_after_cycle: int | None = None  # add `landslip` once this many cuts are done
     landslip: float = 0.0
     map_blind: float = 0.0  # soil the LiDAR map does not see (until an inspection is fused into it)
+    landslip_after_inspections: int | None = None  # add `landslip` once this many inspections are done
     cuts: int = 0
     pending: float = 0.0  # what the planned cut under way will remove
 
@@ -72,6 +73,9 @@ class KinematicBackend(Backend):
         self.pairs: list[StereoPair] = []
         self.rate = np.zeros(4)
         self.stopped = False
+        self.base = site.start
+        self.driving_to: BasePose | None = None
+        self.drives: list[BasePose] = []
 
     def start(self) -> None:
         pass
@@ -88,6 +92,8 @@ class KinematicBackend(Backend):
             u = self.commands[-1].velocities
         self.q = self.q + u * dt
         self.rate = np.array(u, dtype=float)
+        if self.driving_to is not None:
+            self.base, self.driving_to = self.driving_to, None
         self.t += dt
         if self.stroke_breach_at is not None and self.t >= self.stroke_breach_at:
             self.q[1] = self.machine.length_max[0] + 0.2  # a cylinder sensor jumps out of its stroke
@@ -97,7 +103,8 @@ class KinematicBackend(Backend):
             self.cut_end = None
 
     def state(self) -> MachineState:
-        return MachineState(self.t, self.q.copy(), self.rate.copy(), np.full((4, 2), 50e5))
+        return MachineState(self.t, self.q.copy(), self.rate.copy(), np.full((4, 2), 50e5), base=self.base,
+                            moving_base=self.driving_to is not None)
 
     def lidar_scans(self) -> list[LidarScan]:
         if self.t - self._last_scan < 0.1 - 1e-9:
@@ -121,7 +128,8 @@ class KinematicBackend(Backend):
         self.commands.append(command)
 
     def drive_base(self, target) -> None:
-        pass
+        self.driving_to = target  # there at the next step (the scripted world has no travel)
+        self.drives.append(target)
 
     def estop(self, reason: str) -> None:
         pass
@@ -203,6 +211,9 @@ class ScriptedInspection(Plugin):
         self.captures.append(capture)
         grid = roi_grid(capture.roi, 0.1, 0.0)
         heights = np.full(grid.shape, self.world.excess + self.bias)  # the quick mission's target is level at 0 m
+        world = self.world
+        if world.landslip_after_inspections is not None and len(self.captures) == world.landslip_after_inspections:
+            world.excess += world.landslip  # slips in right after this inspection has seen the share
         zeros = np.zeros(grid.shape)
         return Reconstruction(grid, heights, zeros + 1e-6, zeros, np.ones(grid.shape, dtype=np.int64),
                               [p.pose_prior for p in capture.pairs], {"total_s": 0.01})

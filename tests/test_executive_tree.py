@@ -216,7 +216,12 @@ def test_slope45_default_tree_is_the_whole_task(registry):
     retry = next(n for n in built.root.iterate() if n.name == "RedigUntilInspectionPasses")
     inner = [n.name for n in retry.iterate()]
     assert inner.index("DigUntilWithinTolerance") < inner.index("Inspect") < inner.index("InspectionPassed?")
-    assert names.count("MoveBase") == 1
+    assert names.count("MoveBase") == 2  # the round of base locations, and the revisit of those out of tolerance
+    revisit = next(n for n in built.root.iterate() if n.name == "RevisitBaseLocations")
+    again = [n.name for n in revisit.iterate()]
+    selector = next(n for n in revisit.iterate() if n.name == "RevisitIfNeeded")
+    assert selector.children[0].name == "WithinTolerance?"  # a share still within is passed over
+    assert "Inspect" in again and "DigUntilWithinTolerance" in again and "MoveBase" in again
 
 
 @pytest.mark.parametrize("remove", ["settings", "plugin"])

@@ -7,6 +7,8 @@ guard) run as they do in a mission.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -77,3 +79,27 @@ def test_the_guard_stops_the_machine_mid_phase(mission):
     assert np.all(last.velocities == 0.0) and last.time == pytest.approx(stopped[0].end)
     failed_guard = [t for t in outcome.history if t.node.endswith("WithinWorkspace?") and t.new == "FAILURE"]
     assert failed_guard and "710" in failed_guard[0].feedback
+
+
+def test_a_share_that_falls_out_of_tolerance_after_its_base_location_is_done_is_dug_again(tmp_path):
+    """Two base locations; soil slips back in after both are done and inspected (as soil a neighbour sheds runs
+    into a finished lane): the revisit round drives back to the first, digs and inspects again, and passes the
+    second over once the soil is gone."""
+    text = open("missions/quick.yaml").read()
+    for old, new in (("machine: hx300", "machine: " + str(Path("missions/machines/hx300.yaml").resolve())),
+                     ("  - {x: 0.0, y: 0.0}", "  - {x: 0.0, y: -0.6}\n  - {x: 0.0, y: 0.6}"),
+                     ("swing_range: 60", "swing_range: 40"), ("stereo_pairs: 12", "stereo_pairs: 6")):
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / "two_bases.yaml"
+    path.write_text(text)
+    world = SoilLevel(excess=0.25, landslip=0.25)
+    world.landslip_after_inspections = 2  # the first round's two inspections
+    run = run_scripted(load_mission(path), world, 900.0)
+    assert run.outcome.status == "success", run.outcome.reason
+    inspections = run.log.inspections
+    assert [r.base_index for r in inspections] == [0, 1, 0]  # the first base location again, not the second
+    assert all(r.passed for r in inspections)
+    second_round = [c for c in run.log.cycles if c.start > inspections[1].end]
+    assert second_round and all(c.base_index == 0 for c in second_round)
+    assert world.excess <= 0.1

@@ -14,22 +14,31 @@ one, so ``earthcut tree --format yaml`` shows an author exactly what to start fr
     └── Task (Sequence, memory)
         ├── Preflight: BackendHealthy?, CalibrationLoaded?, TargetReachable?, MapCoversRoi
         ├── SafetyGuard (EternalGuard: EstopClear?, SensorsFresh?, WithinWorkspace?)
-        │   └── ForEachBaseLocation (ForEach /mission/base_locations)
-        │       └── AtBaseLocation (Sequence, memory)
-        │           ├── MoveBase
-        │           └── RedigUntilInspectionPasses (Retry max_inspections)
-        │               └── DigAndInspect (Sequence, memory)
-        │                   ├── DigUntilWithinTolerance (Selector, memory)
-        │                   │   ├── WithinTolerance?              -- nothing to do here
-        │                   │   └── DigCycles (Retry max_dig_cycles)
-        │                   │       └── DigThenCheck (Sequence, memory)
-        │                   │           ├── DigCycle (Selector, memory)
-        │                   │           │   ├── TipGrading: WithinTipGradingThreshold?, TipGrade
-        │                   │           │   └── NormalDig
-        │                   │           └── WithinTolerance?
-        │                   ├── Inspect
-        │                   └── InspectionPassed?      -- failure re-enters digging
+        │   └── BaseLocations (Sequence, memory)
+        │       ├── ForEachBaseLocation (ForEach /mission/base_locations)
+        │       │   └── AtBaseLocation (Sequence, memory)
+        │       │       ├── MoveBase
+        │       │       └── RedigUntilInspectionPasses (Retry max_inspections)
+        │       │           └── DigAndInspect (Sequence, memory)
+        │       │               ├── DigUntilWithinTolerance (Selector, memory)
+        │       │               │   ├── WithinTolerance?              -- nothing to do here
+        │       │               │   └── DigCycles (Retry max_dig_cycles)
+        │       │               │       └── DigThenCheck (Sequence, memory)
+        │       │               │           ├── DigCycle (Selector, memory)
+        │       │               │           │   ├── TipGrading: WithinTipGradingThreshold?, TipGrade
+        │       │               │           │   └── NormalDig
+        │       │               │           └── WithinTolerance?
+        │       │               ├── Inspect
+        │       │               └── InspectionPassed?      -- failure re-enters digging
+        │       └── RevisitBaseLocations (ForEach /mission/base_locations)
+        │           └── RevisitIfNeeded (Selector, memory)
+        │               ├── WithinTolerance?   -- its share still within: passed over
+        │               └── AtBaseLocationAgain: MoveBase, RedigUntilInspectionPasses (as above)
         └── Report
+
+Soil that a later base location's cycles shed (at the crest of a face it runs down to the
+toe, into a lane already finished) is why the second round exists; a base location whose
+share the map still shows within tolerance is not driven to again.
 
     TipGrade / NormalDig (Sequence, memory):
         PlanCycle(profile), Approach, Cut, Lift, Convey, Dump   -- each phase MPC-tracked
@@ -44,6 +53,7 @@ to normal digging (soil piling up, micro-landslips) falls out.
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import TYPE_CHECKING, Any
 
@@ -93,10 +103,20 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
     else:
         work = until_within_tolerance
     per_base = _sequence("AtBaseLocation", ["MoveBase", work])
+    # then once more round the base locations whose share the map shows out of tolerance again (soil a later
+    # base location's cycles shed can run down into a finished lane); the others are passed over
+    revisit = {"Selector": {"name": "RevisitIfNeeded", "memory": True,
+                            "children": ["WithinTolerance",
+                                         _sequence("AtBaseLocationAgain", ["MoveBase", copy.deepcopy(work)])]}}
+    rounds = _sequence("BaseLocations", [
+        {"ForEach": {"name": "ForEachBaseLocation", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
+                     "child": per_base}},
+        {"ForEach": {"name": "RevisitBaseLocations", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
+                     "child": revisit}},
+    ])
     guard = {"EternalGuard": {"name": "SafetyGuard",
                               "conditions": ["EstopClear", "SensorsFresh", "WithinWorkspace"],
-                              "child": {"ForEach": {"name": "ForEachBaseLocation", "source": keys.BASE_LOCATIONS,
-                                                    "target": keys.BASE_LOCATION, "child": per_base}}}}
+                              "child": rounds}}
     task = _sequence("Task", [{"Subtree": "Preflight"}, guard, "Report"])
     root = {"Parallel": {"name": "Mission", "policy": "success_on_selected", "selected": ["Task"],
                          "synchronise": False, "children": ["EstimateState", "UpdateLandscape", task]}}
