@@ -31,7 +31,7 @@ GROUND_TOL = 0.05
 ANGLE_TOL = np.radians(2.0)
 GRADING_TOL = 0.03
 #: half width the planner rounds a target's concave kinks over for grading (PlannerConfig.toe_rounding) [m]
-TOE_ROUNDING = 0.25
+TOE_ROUNDING = 0.2
 LANE_BIN = 0.02
 #: the flow and power limits time allocation must keep (the planner's defaults, which the tests plan with)
 LIMITS = PlannerConfig()

@@ -163,8 +163,9 @@ def test_the_papers_45_degree_face_is_tip_graded_over_the_whole_roi(machine, pla
     (30.0, 6.5, 0.2, [(4.2, 9.2)]),  # floor, toe, face and bench out to the reach
     (45.0, 7.5, 0.2, [(4.2, 9.1)]),
     pytest.param(55.0, 6.5, 0.1, [(4.2, 9.1)], marks=pytest.mark.xfail(
-        reason="the grading line's toe rounding leaves ds * toe / 4 = 9-10 cm in the corner of a 55 deg toe, at "
-               "the final tolerance; a circular fillet sized to the bucket's plate would leave less", strict=False)),
+        reason="the toe of a 55 deg face keeps 9-10 cm, at the final tolerance: the rounding (ds * toe / 4 = 7 cm) "
+               "and passes that do not quite get round it; a circular fillet sized to the bucket's plate would leave "
+               "less", strict=False)),
 ], ids=["30deg", "45deg-far", "55deg"])
 def test_grading_passes_over_a_rising_face_satisfy_every_constraint(machine, planner, angle, toe, excess, finished):
     """Faces rising away from the machine, left within the threshold: every pass is checked on the ground so far.

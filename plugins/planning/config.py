@@ -86,11 +86,11 @@ class PlannerConfig(PluginConfig):
                                               description="constant cutting angles tried, in order [deg]")
     grading_offset: float = Field(0.02, ge=0.0, le=0.1, description="tip height above the target while "
                                                                      "grading [m]")
-    toe_rounding: float = Field(0.25, ge=0.0, le=1.0, description="half width over which the grading line rounds "
+    toe_rounding: float = Field(0.2, ge=0.0, le=1.0, description="half width over which the grading line rounds "
                                                                   "concave kinks of the target (a face's toe) [m]: "
                                                                   "the bucket's bottom plate follows a concave bend "
-                                                                  "only if its radius is large enough; 0.25 m leaves "
-                                                                  "up to 6 cm in the corner of a 45 deg toe")
+                                                                  "only if its radius is large enough; 0.2 m leaves "
+                                                                  "up to 5 cm in the corner of a 45 deg toe")
     entry_angle: degrees(gt=0, lt=90) = Field(25.0, description="descent of the entry ramp below horizontal "
                                                                 "[deg] (capped by the cutting angle)")
 

@@ -16,8 +16,8 @@ trails the edge at cutting angle ``a`` follows a concave bend only if the bend's
 at least about ``L cos^2 a / (2 sin a)`` (else the heel cuts into the face behind the toe:
 0.4 m at 30 deg for a 0.55 m plate), and a pass coming down a face could not go on round
 its toe onto the floor. Rounding over ``toe`` each side gives a radius of about
-``2 toe / ds`` and leaves ``ds * toe / 4`` in the corner (6 cm at a 45 deg toe with 0.25 m,
-9 cm at 55 deg).
+``2 toe / ds`` and leaves ``ds * toe / 4`` in the corner (5 cm at a 45 deg toe with 0.2 m,
+7 cm at 55 deg).
 Smooth targets are unchanged.
 
 The average is evaluated continuously (the target interpolated between bin centres), so
