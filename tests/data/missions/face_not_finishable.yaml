@@ -17,4 +17,4 @@ plugins:
   planning: dfs_astar
   mpc: osqp
 backend: {kind: sim}
-# expect: face_not_finishable.yaml:13:3: base_locations: 4 % of the ROI (x 4.7 to 4.7 m, y -0.9 to 0.9 m, where the target is 0.12 to 0.12 m high) cannot be finished from any base location
+# expect: face_not_finishable.yaml:13:3: base_locations: 8 % of the ROI (x 4.7 to 4.7 m, y -0.9 to 0.9 m, where the target is 0.12 to 0.12 m high) cannot be finished from any base location
