@@ -79,3 +79,12 @@ def step_until(rig: Rig, condition, limit: float, velocities=None) -> float | No
         if condition():
             return rig.backend.now()
     return None
+
+
+def boom_rise(backend, seconds: float = 1.0, speed: float = 0.05) -> float:
+    """Command the boom cylinder out at ``speed`` [m/s] for ``seconds`` through a started backend; how far it went [m]."""
+    q0 = backend.state().q.copy()
+    for _ in range(int(round(seconds / 0.1))):
+        backend.command(ActuatorCommand(backend.now(), np.array([0.0, speed, 0.0, 0.0]), 0.3))
+        backend.advance(0.1)
+    return float(backend.state().q[1] - q0[1])

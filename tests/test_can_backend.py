@@ -19,7 +19,7 @@ from earthcut.backends.sim.backend import SimBackend
 from earthcut.model.frames import BasePose
 from earthcut.model.messages import ActuatorCommand
 
-from can_rig import StepClock, make_rig, step_until
+from can_rig import StepClock, boom_rise, make_rig, step_until
 
 
 def reference(t: float) -> np.ndarray:
@@ -198,11 +198,7 @@ def test_io_thread_on_the_wall_clock(machine):
     try:
         backend.start()
         assert backend.io.expect_armed, backend.faults()
-        q0 = backend.state().q.copy()
-        for _ in range(10):
-            backend.command(ActuatorCommand(backend.now(), np.array([0.0, 0.05, 0.0, 0.0]), 0.3))
-            backend.advance(0.1)
-        assert backend.state().q[1] - q0[1] > 0.02  # the boom rose
+        assert boom_rise(backend) > 0.02  # the boom rose
         assert 60 < backend.io.cycles / (backend.now() or 1) < 140  # ~100 Hz (loose: this VM stalls)
     finally:
         backend.close()

@@ -8,6 +8,7 @@ import can
 import numpy as np
 import pytest
 
+from can_rig import boom_rise
 from earthcut.backends.can import faults as F
 from earthcut.backends.can.backend import CanBackend
 from earthcut.backends.can.codec import Codec
@@ -53,11 +54,7 @@ def test_backend_against_the_emulator_in_its_own_process():
     try:
         backend.start()
         assert backend.io.expect_armed, backend.faults()
-        q0 = backend.state().q.copy()
-        for _ in range(10):
-            backend.command(ActuatorCommand(backend.now(), np.array([0.0, 0.05, 0.0, 0.0]), 0.3))
-            backend.advance(0.1)
-        assert backend.state().q[1] - q0[1] > 0.02, backend.faults()  # the boom rose, over the loopback
+        assert boom_rise(backend) > 0.02, backend.faults()  # the boom rose, over the loopback
         assert backend.lidar_scans()  # LiDAR revolutions over the sensor stream
         assert backend.true_state().q[1] == pytest.approx(backend.state().q[1], abs=0.01)  # truth side channel
         assert not backend.faults()
