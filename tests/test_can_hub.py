@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 
 import can
-import numpy as np
 import pytest
 
 from can_rig import boom_rise
@@ -14,7 +13,6 @@ from earthcut.backends.can.backend import CanBackend
 from earthcut.backends.can.codec import Codec
 from earthcut.backends.can.hub import SocketcandHub
 from earthcut.backends.can.protocol import VcState
-from earthcut.model.messages import ActuatorCommand
 
 
 def test_hub_relays_frames_to_the_other_clients_only():
