@@ -30,6 +30,8 @@ class MissionContext:
     plugins: dict[str, Plugin] = field(default_factory=dict)
     #: what the leaves record for the report and the progress display
     log: MissionLog = field(default_factory=MissionLog)
+    #: the mission's ``executive`` limits by name (``max_dig_cycles``, ...), for decorators that count by them
+    limits: dict[str, int] = field(default_factory=dict)
     #: the profile last planned per (base index, plane swing): the planner's tip-grading hysteresis
     previous_kinds: dict[tuple[int, float], Any] = field(default_factory=dict)
 

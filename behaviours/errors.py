@@ -29,6 +29,7 @@ class TaskError(enum.IntEnum):
     TOO_FEW_PAIRS = 740  #: the inspection sweep captured fewer stereo pairs than it needs
     RECONSTRUCTION_FAILED = 741  #: the inspection plugin raised or reconstructed nothing of the ROI
     RECONSTRUCTION_TIMEOUT = 742  #: the inspection plugin did not answer within its time limit
+    NO_SWEEP_SETTINGS = 743  #: the inspection sweep's parameters are set neither on the leaf nor in the mission
 
     def tag(self) -> str:
         return f"[{self.value} {self.name}]"

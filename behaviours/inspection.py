@@ -64,6 +64,13 @@ def share_bearing(polygon: np.ndarray, base: Any) -> float:
     return float(wrap_angle(math.atan2(centre[1] - base.y, centre[0] - base.x) - base.yaw))
 
 
+@dataclass(frozen=True)
+class SweepSettings:
+    swing_range: float  # rad
+    boom_angle: float  # rad
+    stereo_pairs: int
+
+
 class Inspect(Leaf):
     """Swing across the share at a fixed boom angle, capture stereo pairs, reconstruct, compare to target."""
 
@@ -75,6 +82,7 @@ class Inspect(Leaf):
         "base": Port(keys.BASE_LOCATION, "base location being worked"),
         "shares": Port(keys.WORK_SHARES, "each base location's share of the ROI"),
         "tolerances": Port(keys.TOLERANCES, "the mission's tolerances (inspection criteria)"),
+        "settings": Port(keys.INSPECTION, "the mission's inspection sweep (for parameters left out)"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
         "scans": Port(keys.LIDAR_SCANS, "LiDAR scans of this tick (recorded for LiDAR-based inspection)"),
     }
@@ -85,9 +93,12 @@ class Inspect(Leaf):
     }
 
     class Config(LeafConfig):
-        swing_range: degrees(gt=0, le=360) = Field(description="total swing of the sweep [deg]")
-        boom_angle: degrees(ge=-90, le=90) = Field(description="boom angle held during the sweep [deg]")
-        stereo_pairs: int = Field(ge=2, le=500, description="stereo pairs captured over the sweep")
+        swing_range: degrees(gt=0, le=360) | None = Field(
+            None, description="total swing of the sweep [deg]; default: the mission's")
+        boom_angle: degrees(ge=-90, le=90) | None = Field(
+            None, description="boom angle held during the sweep [deg]; default: the mission's")
+        stereo_pairs: int | None = Field(None, ge=2, le=500,
+                                         description="stereo pairs captured over the sweep; default: the mission's")
         min_pairs: int = Field(2, ge=2, description="fewest pairs a sweep may end with")
         sweep_speed: degrees(gt=0, le=60) = Field(8.0, description="fastest swing during the sweep [deg/s]; "
                                                                    "slower where the camera's rate needs it")
@@ -112,9 +123,13 @@ class Inspect(Leaf):
         if self._share is None or self._share.empty:
             self._stage = "empty"
             return
+        sweep = self._sweep_settings()
+        if isinstance(sweep, str):
+            self._stage, self._unset = "unset", sweep
+            return
         machine = self.context.require_machine()
         state = estimated_state(self)
-        c = self.config
+        c = self._sweep = sweep
         centre = share_bearing(self._share.polygon, self._share.base)
         self._swings = centre + np.linspace(-c.swing_range / 2.0, c.swing_range / 2.0, c.stereo_pairs)
         near_end = abs(wrap_angle(state.q[0] - self._swings[-1])) < abs(wrap_angle(state.q[0] - self._swings[0]))
@@ -133,7 +148,29 @@ class Inspect(Leaf):
         self._next_capture = 0
         self.feedback_message = f"inspection {self._record.index}: moving to the sweep's start"
 
+    def _sweep_settings(self) -> SweepSettings | str:
+        """The sweep's parameters: this leaf's where given, the mission's ``inspection`` section otherwise
+        (or what is missing)."""
+        try:
+            mission = self.read("settings")
+        except KeyError:
+            mission = None
+        values = {}
+        for name in ("swing_range", "boom_angle", "stereo_pairs"):
+            value = getattr(self.config, name)
+            if value is None:
+                value = getattr(mission, name, None)
+            if value is None:
+                return f"{name} is not set, and the mission has no inspection section to take it from"
+            values[name] = value
+        return SweepSettings(**values)
+
     def update(self) -> Status:
+        if self._stage == "unset":
+            record = self._record
+            record.status, record.end, record.reason = "failed", self.context.now(), self._unset
+            self.feedback_message = f"{TaskError.NO_SWEEP_SETTINGS.tag()} {self._unset}"
+            return Status.FAILURE
         if self._stage == "empty":  # nothing of the ROI is this base location's: nothing to prove here
             record = self._record
             record.status, record.end, record.reason = "skipped", self.context.now(), "the share is empty"
@@ -175,7 +212,7 @@ class Inspect(Leaf):
         machine = self.context.require_machine()
         c = self.config
         rate = float(machine.spec.sensors.stereo_camera.rate)
-        step = abs(float(self._swings[1] - self._swings[0])) if len(self._swings) > 1 else c.swing_range
+        step = abs(float(self._swings[1] - self._swings[0])) if len(self._swings) > 1 else self._sweep.swing_range
         speed = min(c.sweep_speed, 0.8 * step * rate)  # a pair per capture angle at the camera's rate
         v_ref = np.array(machine.hydraulics.reference_velocity, dtype=float)
         v_ref[0] = speed

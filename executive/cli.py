@@ -141,7 +141,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             status = EXIT_INVALID
             continue
         print_messages(mission.warnings)
-        built = build_tree(mission.tree)
+        built = build_tree(mission.tree, mission.context())
         volume = cut_volume(mission)
         bases = len(mission.spec.base_locations)
         tree = "default tree" if mission.tree_is_default else "tree from the file"
@@ -183,7 +183,7 @@ def _cmd_tree(args: argparse.Namespace) -> int:
     from .tree.render import default_style, dot_tree, text_tree
 
     mission = load_mission(args.mission)
-    built = build_tree(mission.tree)
+    built = build_tree(mission.tree, mission.context())
     fmt = args.format or default_style()
     if fmt == "dot":
         sys.stdout.write(dot_tree(built.root))

@@ -149,7 +149,7 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
     print_messages(mission.warnings)
     py_trees.blackboard.Blackboard.clear()  # one mission per blackboard (the store is process-wide)
     out = out or default_out_dir(mission.name)
-    context = MissionContext(machine=mission.machine)
+    context = mission.context()
     built = build_tree(mission.tree, context)
     backend_selection, backend_problem = _backend_selection(mission, backend_name)
     plugins, missing = _plugins_needed(mission, built, allow_unbuilt)

@@ -254,7 +254,6 @@ class ScriptedRun:
 def run_scripted(mission, world: SoilLevel, max_duration: float, *, mpc_fail_in: str | None = None,
                  stroke_breach_at: float | None = None, inspection_bias: float = 0.0) -> ScriptedRun:
     """The mission's own tree (as `earthcut run` builds it) ticked against the scripted world and plugins."""
-    from earthcut.behaviours.context import MissionContext
     from earthcut.executive.mission.runtime import seed_blackboard
     from earthcut.executive.runner import RunSettings, run_tree
     from earthcut.executive.tree import build_tree
@@ -266,7 +265,7 @@ def run_scripted(mission, world: SoilLevel, max_duration: float, *, mpc_fail_in:
     inspection = ScriptedInspection(machine, world, inspection_bias)
     plugins = {"mapping": ScriptedMapper(machine, world, GridSpec((-6.0, -7.0), 0.5, (28, 36))),
                "planning": planner, "mpc": TrackingMpc(machine, mpc_fail_in), "inspection": inspection}
-    context = MissionContext(machine=machine)
+    context = mission.context()
     built = build_tree(mission.tree, context)
     context.bind(backend, plugins)
     outcome = run_tree(built.root, backend, RunSettings(10.0, max_duration), handle_signals=False,

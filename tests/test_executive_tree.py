@@ -202,13 +202,13 @@ tree:
 
 def test_slope45_default_tree_is_the_whole_task(registry):
     mission = load_mission(MISSIONS / "slope45.yaml")
-    built = build_tree(mission.tree, registry=registry)
+    built = build_tree(mission.tree, mission.context(), registry=registry)
     text = text_tree(built.root)
     for expected in ["Preflight", "SafetyGuard", "ForEachBaseLocation", "MoveBase", "RedigUntilInspectionPasses",
-                     "(Retry, num_failures=3)", "DigUntilWithinTolerance", "(Retry, num_failures=80)", "DigCycle",
+                     "(Retry, num_failures=max_inspections (3))", "DigUntilWithinTolerance", "(Retry, num_failures=max_dig_cycles (80))", "DigCycle",
                      "(Selector, memory=True)", "TipGrading", "WithinTipGradingThreshold?", "TipGrade", "NormalDig",
                      "PlanCycle  (profile=tip_grading)", "PlanCycle  (profile=normal_digging)", "Approach", "Cut",
-                     "Lift", "Convey", "Dump", "WithinTolerance?", "Inspect  (swing_range=60", "InspectionPassed?",
+                     "Lift", "Convey", "Dump", "WithinTolerance?", "Inspect", "InspectionPassed?",
                      "Report", "UpdateLandscape", "EstimateState", "MapCoversRoi"]:
         assert expected in text, expected
     names = [n.name for n in built.root.iterate()]
@@ -233,14 +233,14 @@ def test_without_inspection_the_default_tree_has_no_inspection_steps(registry, t
         text = text.replace("  inspection: mvs_two_step\n", "  inspection: none\n")
     path = tmp_path / "quick.yaml"
     path.write_text(text)
-    built = build_tree(load_mission(path).tree, registry=registry)
+    built = build_tree((m := load_mission(path)).tree, m.context(), registry=registry)
     names = {n.name for n in built.root.iterate()}
     assert "Inspect" not in names and "RedigUntilInspectionPasses" not in names
     assert {"NormalDig", "TipGrade", "MoveBase"} <= names
 
 
 def test_ascii_and_dot_formats(registry):
-    built = build_tree(load_mission(MISSIONS / "slope45.yaml").tree, registry=registry)
+    built = build_tree((m := load_mission(MISSIONS / "slope45.yaml")).tree, m.context(), registry=registry)
     assert text_tree(built.root, "ascii").isascii()
     dot = dot_tree(built.root)
     assert dot.startswith("digraph") and "NormalDig" in dot
@@ -251,12 +251,33 @@ def test_ascii_and_dot_formats(registry):
 
 @pytest.mark.parametrize("mission", ["slope45.yaml", "quick.yaml"])
 def test_default_tree_to_yaml_and_back_is_the_same_tree(registry, mission):
-    built = build_tree(load_mission(MISSIONS / mission).tree, registry=registry)
+    built = build_tree((m := load_mission(MISSIONS / mission)).tree, m.context(), registry=registry)
     text = tree_yaml(built.root)
-    again = build(text, registry)
+    again = build(text, registry, m.context())
     assert describe(again.root) == describe(built.root)
     assert tree_yaml(again.root) == text
     assert "Subtree: DigCycle" in text and "Subtree: Preflight" in text
+    # what the mission sets is not copied in: the written tree follows later edits of the mission
+    assert "num_failures: max_dig_cycles" in text and "num_failures: max_inspections" in text
+    assert "tolerance:" not in text and "swing_range" not in text
+
+
+def test_a_retry_count_named_after_a_mission_limit_follows_the_mission(registry):
+    text = """
+tree:
+  root:
+    Retry:
+      num_failures: max_dig_cycles
+      child: Fail
+"""
+    context = MissionContext(limits={"max_dig_cycles": 7, "max_inspections": 2})
+    retry = build(text, registry, context).root
+    assert retry.num_failures == 7
+    assert "num_failures: max_dig_cycles" in tree_yaml(retry)
+    with pytest.raises(KeyError, match="max_dig_cycles"):
+        build(text, registry)  # no mission: the name cannot be resolved
+    with pytest.raises(ConfigError, match="max_dig_cycle"):
+        build(text.replace("max_dig_cycles", "max_dig_cycle"), registry)
 
 
 def test_round_trip_of_every_node_type(registry):
@@ -281,7 +302,7 @@ def test_describe_compares_node_by_node(registry):
 
 def test_a_mission_with_the_printed_tree_runs_the_same_tree(registry, tmp_path):
     default = load_mission(MISSIONS / "slope45.yaml")
-    built = build_tree(default.tree, registry=registry)
+    built = build_tree(default.tree, default.context(), registry=registry)
     text = (MISSIONS / "slope45.yaml").read_text() + tree_yaml(built.root)
     (tmp_path / "machines").mkdir()
     (tmp_path / "machines" / "hx300.yaml").write_text((MISSIONS / "machines" / "hx300.yaml").read_text())
@@ -289,7 +310,7 @@ def test_a_mission_with_the_printed_tree_runs_the_same_tree(registry, tmp_path):
     path.write_text(text)
     written = load_mission(path)
     assert not written.tree_is_default
-    assert describe(build_tree(written.tree, registry=registry).root) == describe(built.root)
+    assert describe(build_tree(written.tree, written.context(), registry=registry).root) == describe(built.root)
 
 
 def test_tree_document_writes_each_subtree_once(registry):

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pydantic
 
+from earthcut.behaviours.context import MissionContext
 from earthcut.model import machine as machine_module
 from earthcut.model.frames import BasePose
 from earthcut.model.machine import Machine, build_machine, load_machine
@@ -78,6 +79,15 @@ class LoadedMission:
 
     def roi_polygon(self) -> np.ndarray:
         return roi_polygon(self.spec)
+
+    def limits(self) -> dict[str, int]:
+        """The ``executive`` limits a tree's decorators may count by name (``num_failures: max_dig_cycles``)."""
+        e = self.spec.executive
+        return {"max_dig_cycles": e.max_dig_cycles, "max_inspections": e.max_inspections}
+
+    def context(self) -> MissionContext:
+        """A fresh context for this mission's tree: its machine and limits (the runner binds a backend later)."""
+        return MissionContext(machine=self.machine, limits=self.limits())
 
     def dump_point(self) -> tuple[float, float, float]:
         d = self.spec.dump_site

@@ -54,7 +54,6 @@ to normal digging (soil piling up, micro-landslips) falls out.
 from __future__ import annotations
 
 import copy
-import math
 from typing import TYPE_CHECKING, Any
 
 from earthcut.behaviours import keys
@@ -76,28 +75,23 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
     """The default tree for ``mission`` as a YAML tree document (``{root:, subtrees:}``).
 
     Leaf parameters that the mission sets (tolerances, thresholds) are left out: the
-    leaves read them from the mission when they run, so a tree written from this one
-    follows later edits of the mission. Retry counts are the mission's ``executive``
-    limits at the time the tree is made.
+    leaves read them from the mission when they run, and retry counts name the mission's
+    ``executive`` limits, so a tree written from this one follows later edits of the mission.
     """
-    limits = mission.executive
     dig_cycle = {"Selector": {"name": "DigCycle", "memory": True, "children": [
         _sequence("TipGrading", ["WithinTipGradingThreshold", {"Subtree": "TipGrade"}]),
         {"Subtree": "NormalDig"},
     ]}}
     until_within_tolerance = {"Selector": {"name": "DigUntilWithinTolerance", "memory": True, "children": [
         "WithinTolerance",
-        {"Retry": {"name": "DigCycles", "num_failures": limits.max_dig_cycles,
+        {"Retry": {"name": "DigCycles", "num_failures": "max_dig_cycles",
                    "child": _sequence("DigThenCheck", [{"Subtree": "DigCycle"}, "WithinTolerance"])}},
     ]}}
     if mission.inspection is not None and mission.plugins.inspection is not None:
-        settings = mission.inspection
-        work = {"Retry": {"name": "RedigUntilInspectionPasses", "num_failures": limits.max_inspections,
+        work = {"Retry": {"name": "RedigUntilInspectionPasses", "num_failures": "max_inspections",
                           "child": _sequence("DigAndInspect", [
                               until_within_tolerance,
-                              {"Inspect": {"swing_range": round(math.degrees(settings.swing_range), 9),
-                                           "boom_angle": round(math.degrees(settings.boom_angle), 9),
-                                           "stereo_pairs": settings.stereo_pairs}},
+                              "Inspect",  # the sweep's parameters from the mission's inspection section
                               "InspectionPassed",
                           ])}}
     else:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import py_trees
 from py_trees.behaviour import Behaviour
@@ -55,8 +55,14 @@ class DecoratorAttrs(_Attrs):
     child: Any
 
 
+#: mission ``executive`` limits a decorator's count may name instead of a number (it then follows the mission)
+MISSION_LIMITS = ("max_dig_cycles", "max_inspections")
+
+
 class RetryAttrs(DecoratorAttrs):
-    num_failures: int = Field(ge=1, description="failures allowed before the decorator fails")
+    num_failures: Annotated[int, Field(ge=1)] | Literal["max_dig_cycles", "max_inspections"] = Field(
+        description="failures allowed before the decorator fails: a number, or the name of the mission's "
+                    "executive limit to take it from")
 
 
 class RepeatAttrs(DecoratorAttrs):
@@ -116,6 +122,22 @@ def _parallel(name: str, a: dict[str, Any], children: Children, _: Children, __:
     return composites.Parallel(name=name, policy=policy, children=children)
 
 
+def _retry(name: str, a: dict[str, Any], children: Children, _: Children, context: MissionContext) -> Behaviour:
+    count = a["num_failures"]
+    if isinstance(count, str):  # a mission limit by name: resolved now, the name kept for writing the tree back
+        if count not in context.limits:
+            raise KeyError(f"{name}: num_failures names the mission limit {count!r}, but the tree is built "
+                           f"without the mission's limits")
+        node = decorators.Retry(name=name, child=children[0], num_failures=int(context.limits[count]))
+        node.earthcut_num_failures = count
+        return node
+    return decorators.Retry(name=name, child=children[0], num_failures=count)
+
+
+def _read_retry(node: Behaviour) -> dict[str, Any]:
+    return {"num_failures": getattr(node, "earthcut_num_failures", node.num_failures)}
+
+
 def _read_parallel(node: Behaviour) -> dict[str, Any]:
     policy = node.policy
     if isinstance(policy, ParallelPolicy.SuccessOnSelected):
@@ -140,9 +162,8 @@ NODE_TYPES: dict[str, NodeType] = {t.name: t for t in [
              lambda node: {"memory": node.memory}, "children in order until one does not fail"),
     NodeType("Parallel", ParallelAttrs, composites.Parallel, _parallel, _read_parallel,
              "all children every tick; the policy decides success"),
-    NodeType("Retry", RetryAttrs, decorators.Retry,
-             lambda n, a, c, _, __: decorators.Retry(name=n, child=c[0], num_failures=a["num_failures"]),
-             lambda node: {"num_failures": node.num_failures}, "re-run a failing child up to num_failures times"),
+    NodeType("Retry", RetryAttrs, decorators.Retry, _retry, _read_retry,
+             "re-run a failing child up to num_failures times"),
     NodeType("Repeat", RepeatAttrs, decorators.Repeat,
              lambda n, a, c, _, __: decorators.Repeat(name=n, child=c[0], num_success=a["num_success"]),
              lambda node: {"num_success": node.num_success}, "re-run a succeeding child num_success times"),

@@ -57,6 +57,8 @@ def describe_line(node: Behaviour) -> str:
     kind = node_type.name if node_type else type(node).__name__
     params = node_type.read(node) if node_type else {}
     details = [kind] + [f"{k}={_format(v)}" for k, v in params.items()]
+    if hasattr(node, "earthcut_num_failures"):  # a count that follows the mission: say what it is now
+        details[-1] += f" ({node.num_failures})"
     if isinstance(node, ConditionGuard):
         details.append("conditions first, then the guarded child")
     ref = getattr(node, "earthcut_subtree", None)

@@ -9,6 +9,7 @@ yaml`` prints it, so an author can start from the default tree and edit it.
 from __future__ import annotations
 
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,12 @@ from .nodes import SUBTREE, NodeType, node_type_of
 
 def _is_degrees(info: FieldInfo | Any) -> bool:
     extra = getattr(info, "json_schema_extra", None)
-    return isinstance(extra, dict) and extra.get("unit") == "deg"
+    if isinstance(extra, dict) and extra.get("unit") == "deg":
+        return True
+    # an optional angle: ``degrees(...) | None``
+    annotation = getattr(info, "annotation", None) if isinstance(info, FieldInfo) else None
+    return typing.get_origin(annotation) in (typing.Union, types.UnionType) and any(
+        _annotation_is_degrees(arg) for arg in typing.get_args(annotation))
 
 
 def _annotation_is_degrees(annotation: Any) -> bool:
