@@ -12,6 +12,7 @@ from typing import Any
 
 from earthcut.backends.base import Backend
 from earthcut.model.machine import Machine
+from earthcut.model.localisation import BaseCorrection
 from earthcut.plugins.base import Plugin
 
 from .telemetry import MissionLog
@@ -30,6 +31,12 @@ class MissionContext:
     plugins: dict[str, Plugin] = field(default_factory=dict)
     #: what the leaves record for the report and the progress display
     log: MissionLog = field(default_factory=MissionLog)
+    #: odometry -> estimated crawler pose, from relocalisation after each move; applied to every state and
+    #: scan the leaves read (:func:`earthcut.behaviours.state.measured_state`)
+    base_correction: BaseCorrection = field(default_factory=BaseCorrection)
+    #: False from a drive's start until the relocalisation after it: no scan posed from drifting odometry
+    #: goes into the map
+    localised: bool = True
     #: the mission's ``executive`` limits by name (``max_dig_cycles``, ...), for decorators that count by them
     limits: dict[str, int] = field(default_factory=dict)
     #: the profile last planned per (base index, plane swing): the planner's tip-grading hysteresis

@@ -21,6 +21,7 @@ class TaskError(enum.IntEnum):
     NOTHING_TO_DIG = 706  #: the planner finds nothing left to dig in this base location's share
     NO_MAP = 707  #: no elevation map on the blackboard yet
     EMPTY_SHARE = 708  #: this base location has no part of the ROI
+    DUMP_AREA_FULL = 709  #: no place in the dump area takes another load (the planner's DUMP_AREA_FULL)
     OUTSIDE_STROKE = 710  #: a cylinder beyond its stroke
     BODY_IN_GROUND = 711  #: boom, stick or house below the mapped ground
     NO_CALIBRATION = 720  #: no calibration file and nominal extrinsics not allowed

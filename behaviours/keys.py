@@ -14,7 +14,7 @@ ROI = "/mission/roi"  #: (N, 2) polygon of the region of interest, site frame [m
 TARGET = "/mission/target"  #: TerrainSpec of the target landscape
 TOLERANCES = "/mission/tolerances"  #: the mission's tolerances (metres)
 INSPECTION = "/mission/inspection"  #: the mission's inspection settings (radians) or None
-DUMP_SITE = "/mission/dump_site"  #: (x, y, z) release point of the bucket [m]
+DUMP_SITE = "/mission/dump_site"  #: the dump area (model.dump_area.DumpArea) the loads fill
 WORK_SHARES = "/mission/work_shares"  #: list[WorkShare], one per base location, in visiting order
 CALIBRATION = "/mission/calibration"  #: the mission's calibration section (file, allow_nominal)
 

@@ -18,7 +18,7 @@ from earthcut.plugins.mapping.base import MappingPlugin
 
 from . import keys
 from .leaf import Leaf, LeafConfig, Port
-from .state import current_share
+from .state import current_share, measured_state
 
 #: "no limit" on over-excavation when only the soil left above the target matters [m]
 UNBOUNDED = 1e9
@@ -32,8 +32,11 @@ class UpdateLandscape(Leaf):
     configuration; every ``1 / rate_hz`` seconds of machine time it runs one filter
     update over what arrived (with the configurations swept since the last update, for
     the bucket-sweep prediction) and writes the estimate to its ``elevation`` port.
-    It never finishes by itself (RUNNING) — it lives beside the task. While the crawler
-    drives, the sweep is left out (the configurations are not on one base pose).
+    It never finishes by itself (RUNNING) — it lives beside the task. Scans and states are
+    posed from the relocalised crawler pose (the context's correction of odometry); from
+    the start of a drive until the relocalisation after it (``context.localised`` false)
+    nothing is fused — scans posed from drifting odometry would smear the map — but the
+    scans are still published, for ``MoveBase`` to register.
     """
 
     summary = "LiDAR scans -> elevation map, every tick"
@@ -59,10 +62,11 @@ class UpdateLandscape(Leaf):
     def update(self) -> Status:
         backend = self.context.require_backend()
         mapper: MappingPlugin = self.context.plugins["mapping"]  # type: ignore[assignment]
-        state = backend.state()
+        state = measured_state(self)
         self._driving |= state.moving_base
         self._swept.append(np.asarray(state.q, dtype=float))
-        arrived = backend.lidar_scans()
+        correction = self.context.base_correction
+        arrived = [correction.scan(scan) for scan in backend.lidar_scans()]
         for scan in arrived:
             self._scans.append(scan)
             self._scan_times[scan.sensor] = max(scan.time, self._scan_times.get(scan.sensor, -np.inf))
@@ -70,6 +74,10 @@ class UpdateLandscape(Leaf):
         self.write("scans", arrived)
         if self._next_update is None:
             self._next_update = state.time
+        if not self.context.localised:  # a drive, or its relocalisation, under way: hold the map as it is
+            self._scans, self._swept, self._driving = [], [self._swept[-1]], True
+            self.feedback_message = "map held: the crawler is moving or relocalising"
+            return Status.RUNNING
         if state.time + 1e-9 < self._next_update:
             return Status.RUNNING
         swept = None if self._driving else np.array(self._swept)

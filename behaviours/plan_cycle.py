@@ -22,6 +22,7 @@ Lifecycle:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -30,8 +31,10 @@ import numpy as np
 from py_trees.common import Status
 from pydantic import Field
 
-from earthcut.model.frames import wrap_angle
+from earthcut.model.dump_area import DumpArea
+from earthcut.model.frames import BasePose, wrap_angle
 from earthcut.model.grid import HeightMap
+from earthcut.model.levelling import level_base, levelled_function, levelled_heights
 from earthcut.model.messages import ActuatorCommand
 from earthcut.model.terrain import heights
 from earthcut.model.work_share import WorkShare, polygon_contains
@@ -45,6 +48,8 @@ from .leaf import Leaf, LeafConfig, Port
 from .state import current_share, estimated_state
 
 _KINDS = {"normal_digging": ProfileKind.NORMAL, "tip_grading": ProfileKind.TIP_GRADING}
+#: planner outcomes with a task error of their own (any other failure is PLANNER_FAILED)
+_FAILURES = {Outcome.NOTHING_TO_DIG: TaskError.NOTHING_TO_DIG, Outcome.DUMP_AREA_FULL: TaskError.DUMP_AREA_FULL}
 
 
 @dataclass(frozen=True)
@@ -97,7 +102,7 @@ class PlanCycle(Leaf):
         "target": Port(keys.TARGET, "target landscape"),
         "base": Port(keys.BASE_LOCATION, "base location being worked"),
         "shares": Port(keys.WORK_SHARES, "each base location's share of the ROI"),
-        "dump_site": Port(keys.DUMP_SITE, "where the bucket is emptied"),
+        "dump_site": Port(keys.DUMP_SITE, "the dump area the planner chooses each load's landing in"),
         "tolerances": Port(keys.TOLERANCES, "the mission's tolerances"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
     }
@@ -136,15 +141,19 @@ class PlanCycle(Leaf):
         snapshot = HeightMap(estimate.grid, estimate.heights.copy(),
                              None if estimate.variance is None else estimate.variance.copy())
         state = estimated_state(self)
-        job = dict(estimate=snapshot, target=self.read("target"), share=share, start_q=np.array(state.q),
-                   dump_site=tuple(self.read("dump_site")), kind=kind,
+        dump_site = self.read("dump_site")
+        job = dict(estimate=snapshot, target=self.read("target"), share=share, base=state.base,
+                   start_q=np.array(state.q),
+                   dump_site=dump_site if isinstance(dump_site, DumpArea) else tuple(dump_site), kind=kind,
                    tolerance=float(self.read("tolerances").final))
         self._job = BackgroundJob("planner", self._plan, self._started, **job)
         self.feedback_message = f"planning {self.config.profile.replace('_', ' ')}"
 
-    def _plan(self, estimate: HeightMap, target: Any, share: WorkShare, start_q: np.ndarray,
-              dump_site: tuple[float, ...], kind: ProfileKind, tolerance: float) -> PlanAnswer:
-        """Runs in the worker: plan in the best planes until one gives a cycle."""
+    def _plan(self, estimate: HeightMap, target: Any, share: WorkShare, base: BasePose, start_q: np.ndarray,
+              dump_site: DumpArea | tuple[float, ...], kind: ProfileKind, tolerance: float) -> PlanAnswer:
+        """Runs in the worker: plan in the best planes until one gives a cycle, from where the crawler stands
+        (``base``: the estimated pose, not the base location's nominal one — a crawler stopped 10 cm off
+        would cut 10 cm off)."""
         planner: PlanningPlugin = self.context.plugins["planning"]  # type: ignore[assignment]
         width = float(self.context.require_machine().spec.bucket.width)
         ranked = rank_planes(share, estimate, target, tolerance, width)[: self.config.max_planes]
@@ -157,8 +166,14 @@ class PlanCycle(Leaf):
         margin = self.config.region_margin
         region = lambda x, y: polygon_contains(share.polygon, np.asarray(x, float), np.asarray(y, float),  # noqa: E731
                                                edge=margin)
+        if not base.level:  # planners plan for a level crawler: give them the ground as the tilted one sees it
+            estimate = levelled_heights(estimate, base)
+            target = levelled_function(lambda x, y, spec=target: heights(spec, x, y), base)
+            if isinstance(dump_site, DumpArea) and isinstance(dump_site.floor, HeightMap):
+                dump_site = dataclasses.replace(dump_site, floor=levelled_heights(dump_site.floor, base))
+            base = level_base(base)
         for choice in ranked:
-            plan = planner.plan_cycle(estimate, target, share.base, choice.swing, start_q, dump_site,
+            plan = planner.plan_cycle(estimate, target, base, choice.swing, start_q, dump_site,
                                       previous=previous.get((base_index, round(choice.swing, 6))), kind=kind,
                                       region=region)
             swing = choice.swing
@@ -189,11 +204,14 @@ class PlanCycle(Leaf):
         cycle.swing, cycle.outcome, cycle.message = answer.swing, plan.outcome.name, plan.message
         cycle.plan_ms = answer.wall_ms
         if not plan.ok:
-            code = TaskError.NOTHING_TO_DIG if plan.outcome == Outcome.NOTHING_TO_DIG else TaskError.PLANNER_FAILED
+            code = _FAILURES.get(plan.outcome, TaskError.PLANNER_FAILED)
             tried = ", ".join(f"{np.degrees(s):.0f} deg: {o}" for s, o in answer.tried)
             return self._fail(code, f"{plan.outcome.name}: {plan.message} (planes tried: {tried or 'none'})")
         cycle.planned_kind = plan.kind.value if plan.kind else ""
         cycle.expected_volume = plan.expected_volume
+        if plan.landing is not None:
+            cycle.landing = {name: float(getattr(plan.landing, name))
+                             for name in ("x", "y", "release_z", "pile_height", "volume")}
         self.context.previous_kinds[(cycle.base_index, round(answer.swing, 6))] = plan.kind
         self.write("plan", plan)
         self.feedback_message = (f"cycle {cycle.index}: {cycle.planned_kind.replace('_', ' ')} at swing "

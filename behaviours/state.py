@@ -2,7 +2,9 @@
 
 The phases and checks read the *estimated* state (the joint-state filter's, on the
 blackboard) rather than the raw measurement; a tree without the estimator leaf falls
-back to the backend's measured state, so a hand-written tree still runs.
+back to the backend's measured state, so a hand-written tree still runs. Either way the
+crawler pose is the backend's odometry with the context's relocalisation correction
+applied (:func:`measured_state`): no leaf reads the raw odometry pose.
 """
 
 from __future__ import annotations
@@ -11,6 +13,11 @@ from earthcut.model.messages import MachineState
 from earthcut.model.work_share import WorkShare
 
 from .leaf import Leaf
+
+
+def measured_state(leaf: Leaf) -> MachineState:
+    """The backend's measured state, its crawler pose corrected by the last relocalisation."""
+    return leaf.context.base_correction.state(leaf.context.require_backend().state())
 
 
 def estimated_state(leaf: Leaf) -> MachineState:
@@ -23,7 +30,7 @@ def estimated_state(leaf: Leaf) -> MachineState:
             estimate = None
         if estimate is not None and abs(estimate.time - backend.now()) < 1e-6:
             return estimate
-    return backend.state()
+    return measured_state(leaf)
 
 
 def current_share(leaf: Leaf) -> WorkShare | None:

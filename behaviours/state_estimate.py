@@ -17,6 +17,7 @@ from earthcut.model.joint_filter import JointFilter
 
 from . import keys
 from .leaf import Leaf, Port
+from .state import measured_state
 
 
 class EstimateState(Leaf):
@@ -31,7 +32,7 @@ class EstimateState(Leaf):
         self.feedback_message = "starting"
 
     def update(self) -> Status:
-        state = self.context.require_backend().state()
+        state = measured_state(self)
         try:
             command = np.asarray(self.read("command"), dtype=float)
         except KeyError:

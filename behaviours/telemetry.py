@@ -46,6 +46,8 @@ class CycleRecord:
     message: str = ""
     expected_volume: float = 0.0  # m^3
     plan_ms: float = 0.0  # planner wall time [ms]
+    #: where the load is planned to land in the dump area: x, y, release_z, pile_height, volume (None: no area)
+    landing: dict[str, float] | None = None
     end: float = float("nan")
     status: str = "running"
     phases: list[PhaseRecord] = field(default_factory=list)
@@ -93,6 +95,7 @@ class MissionLog:
         self.base_index = 0
         self.base_count = 1
         self.events: list[dict[str, Any]] = []  # base arrivals and other spans for the timeline
+        self.arrivals: list[Any] = []  # base_moves.ArrivalRecord, one per arrival after a move
 
     # -- writers
     def begin_cycle(self, kind: str, start: float) -> CycleRecord:

@@ -19,7 +19,7 @@ from . import keys
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .reference_tracking import neutral
-from .state import estimated_state
+from .state import estimated_state, measured_state
 
 #: parts checked against the ground (the bucket and the crawler are expected to touch it)
 CHECKED_PARTS = ("house", "cab", "boom_lower", "boom_upper", "boom_cylinders", "stick")
@@ -43,7 +43,7 @@ class WithinWorkspace(Leaf):
     def update(self) -> Status:
         machine = self.context.require_machine()
         # strokes on the raw measurement: a filter would smooth a sensor's jump out of its stroke away
-        q = np.asarray(self.context.require_backend().state().q, dtype=float)
+        q = np.asarray(measured_state(self).q, dtype=float)
         margin = self.config.stroke_margin
         below = machine.length_min - margin - q[1:]
         above = q[1:] - machine.length_max - margin

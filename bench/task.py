@@ -12,7 +12,8 @@ of machine time):
 * ``task.cut_rmse_m`` — RMS distance of the true bucket tip from the cut's reference, over
   every cut tick; ``task.phase_rmse_max_m`` the worst RMS of any single phase;
   ``task.rmse_<phase>_m`` per phase;
-* ``task.dump_offset_m`` — distance of the dumped soil's centroid from the dump site;
+* ``task.dump_offset_m`` — distance of the dumped soil's centroid from where the loads were aimed (the
+  centroid of the landing points the planner chose in the dump area, weighted by each load);
 * ``task.final_mean_abs_m``, ``task.final_within`` — the ROI against the target on the
   simulator's true terrain; ``task.max_power_ratio``, ``task.max_flow_ratio`` the
   demanded power and flow against the machine's limits; ``task.cycles``.

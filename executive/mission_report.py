@@ -24,11 +24,14 @@ from numpy.typing import NDArray
 
 from earthcut.backends.base import Backend
 from earthcut.behaviours.telemetry import MissionLog
+from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.localisation import pose_error
 from earthcut.model.machine import Machine
 from earthcut.model.terrain import rasterize
 
 from . import evaluation, grids, plots
+from .dump_report import DumpRecorder, dump_section
 from .inspection_report import InspectionScorer, inspection_section, reconstruction_on
 from .mission import LoadedMission
 from .mission.runtime import site_grid
@@ -47,15 +50,27 @@ class TruthRecorder:
     backend: Backend
     times: list[float] = field(default_factory=list)
     q: list[FloatArray] = field(default_factory=list)
+    base: list[BasePose] = field(default_factory=list)
     inspections: InspectionScorer | None = None
+    dumps: DumpRecorder | None = None  #: where each load landed (the dump report)
 
     def __call__(self, tick: int, now: float) -> None:
         if self.inspections is not None:
             self.inspections(tick, now)
+        if self.dumps is not None:
+            self.dumps(tick, now)
         state = self.backend.true_state()
         if state is not None:
             self.times.append(now)
             self.q.append(np.array(state.q, dtype=float))
+            self.base.append(state.base)
+
+    def base_at(self, time: float) -> BasePose | None:
+        """The true crawler pose at a recorded tick (None without truth)."""
+        if not self.times:
+            return None
+        i = min(int(np.searchsorted(self.times, time - 1e-9)), len(self.times) - 1)
+        return self.base[i]
 
     def arrays(self) -> tuple[FloatArray, FloatArray]:
         if not self.times:
@@ -143,22 +158,6 @@ def limits(log: MissionLog, machine: Machine) -> tuple[dict[str, Any], dict[str,
     return summary, {"time": samples["time"], "flow": flow, "power": power}
 
 
-def dump_accuracy(grid: GridSpec, initial: FloatArray, final: FloatArray, dump_xy: tuple[float, float],
-                  radius: float = 3.0) -> dict[str, Any]:
-    """Where the dumped soil landed: centroid of the ground raised within ``radius`` of the dump site."""
-    xs, ys = grid.centres()
-    raised = np.clip(np.nan_to_num(final - initial), 0.0, None)
-    near = np.hypot(xs - dump_xy[0], ys - dump_xy[1]) <= radius
-    volume = float(raised[near].sum() * grid.cell**2)
-    total = float(raised.sum() * grid.cell**2)
-    if volume < 1e-3:
-        return {"offset_m": None, "volume_m3": volume, "raised_total_m3": total}
-    cx = float((raised[near] * xs[near]).sum() / raised[near].sum())
-    cy = float((raised[near] * ys[near]).sum() / raised[near].sum())
-    return {"offset_m": float(np.hypot(cx - dump_xy[0], cy - dump_xy[1])), "centroid": [cx, cy],
-            "volume_m3": volume, "raised_total_m3": total}
-
-
 def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMap | None, log: MissionLog,
                     truth: TruthRecorder, out: Path, calibration_source: str | None) -> dict[str, Any]:
     """Every section of the report that comes from the mission's work, plus ``grids.npz`` and the plots."""
@@ -188,16 +187,17 @@ def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMa
         plots.plot_limits(out / "limits.png", series["time"], series["flow"], series["power"]),
         plots.plot_timeline(out / "timeline.png", log.timeline()),
     ]
-    dump = mission.dump_point()
+    if truth.dumps is not None:
+        truth.dumps.finish()
     results: dict[str, Any] = {
         "final_error": final_error,
         "map_final_error": map_error,
         "limits": limit_summary,
         "cycles": cycle_summary(log),
         "tracking": tracking(log, truth, machine),
-        "dump": (dump_accuracy(grid, initial, true_terrain, (dump[0], dump[1]))
-                 if true_terrain is not None else None),
-        "base_locations": base_summary(mission, backend, log),
+        "dump": (dump_section(mission.dump_area(), mission.base_poses(), machine.spec.upper.tail_swing_radius, grid,
+                              initial, true_terrain, log, truth.dumps) if true_terrain is not None else None),
+        "base_locations": base_summary(mission, backend, log, truth),
         "calibration": calibration_source,
         "inspection": inspection_section(log, truth.inspections, spec.target, out),
         "files": {"grids": grids_path.name, "plots": [p.name for p in plot_paths]},
@@ -217,16 +217,30 @@ def cycle_summary(log: MissionLog) -> dict[str, Any]:
             "per_base_location": counts, "list": log.cycle_dicts()}
 
 
-def base_summary(mission: LoadedMission, backend: Backend, log: MissionLog) -> list[dict[str, Any]]:
-    """Each base location: its planned pose, whether it was worked; the pose the machine reports at the end
-    for the last one reached (relocalisation error comes with the base-moves issue)."""
-    state = backend.state()
+def base_summary(mission: LoadedMission, backend: Backend, log: MissionLog,
+                 truth: TruthRecorder | None = None) -> list[dict[str, Any]]:
+    """Each base location: its planned pose, whether it was worked, and each arrival there — the pose the
+    machine estimated (odometry corrected by relocalisation), the method, and the relocalisation's error
+    against the simulator's true pose where the backend has one."""
     reached = {c.base_index for c in log.cycles}
     out = []
     for i, pose in enumerate(mission.base_poses()):
-        entry: dict[str, Any] = {"index": i + 1, "planned": [pose.x, pose.y, pose.z, float(np.degrees(pose.yaw))],
-                                 "worked": i in reached, "relocalisation_error_m": None}
-        if i == log.base_index:
-            entry["reported_pose"] = [state.base.x, state.base.y, state.base.z, float(np.degrees(state.base.yaw))]
-        out.append(entry)
+        arrivals = []
+        for arrival in (a for a in log.arrivals if a.base_index == i):
+            entry = arrival.as_dict()
+            entry["true_pose"] = entry["relocalisation_error_m"] = entry["relocalisation_error_deg"] = None
+            entry["odometry_error_m"] = None
+            true = truth.base_at(arrival.time) if truth is not None else None
+            if true is not None:
+                distance, heading = pose_error(arrival.pose, true)
+                entry["true_pose"] = [true.x, true.y, true.z, float(np.degrees(true.yaw))]
+                entry["relocalisation_error_m"], entry["relocalisation_error_deg"] = distance, float(np.degrees(heading))
+                entry["odometry_error_m"] = pose_error(arrival.odometry, true)[0]
+            arrivals.append(entry)
+        last = arrivals[-1] if arrivals else None
+        out.append({"index": i + 1, "planned": [pose.x, pose.y, pose.z, float(np.degrees(pose.yaw))],
+                    "worked": i in reached, "arrivals": arrivals,
+                    "reached_pose": last["pose"] if last else None,
+                    "method": last["method"] if last else ("start" if i == 0 else None),
+                    "relocalisation_error_m": last["relocalisation_error_m"] if last else None})
     return out

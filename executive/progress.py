@@ -47,6 +47,7 @@ class Progress:
         self._next_map_check = 0.0
         self._printed_cycles = 0
         self._printed_inspections = 0
+        self._printed_arrivals = 0
         self._last_draw = -1e9
         self._live: Any = None
 
@@ -56,6 +57,7 @@ class Progress:
         if now >= self._next_map_check:
             self._fraction = self.within_fraction()
             self._next_map_check = now + MAP_CHECK_PERIOD
+        self._arrivals(now)
         if self.live:
             wall = self.wall_clock()
             if wall - self._last_draw >= REDRAW_PERIOD:
@@ -94,6 +96,18 @@ class Progress:
             self._printed_inspections += 1
             print(f"inspection {r.index} {r.status}: {inspection_text(r)} | {self.line(now)}", file=self.stream,
                   flush=True)
+
+    def _arrivals(self, now: float) -> None:
+        """One line per arrival at a base location: how the pose was fixed (in both modes: it is rare)."""
+        while self._printed_arrivals < len(self.log.arrivals):
+            a = self.log.arrivals[self._printed_arrivals]
+            self._printed_arrivals += 1
+            text = (f"arrived at base location {a.base_index + 1} (drive {a.drives}): {a.method.replace('_', ' ')}, "
+                    f"pose moved {a.correction_m * 100:.1f} cm / {a.correction_deg:.2f} deg; {a.reason[:120]}")
+            if self._live is not None:
+                self._live.console.print(text)
+            else:
+                print(text, file=self.stream, flush=True)
 
     def _draw(self, now: float) -> None:
         if self._live is None:

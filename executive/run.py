@@ -24,6 +24,7 @@ from .cli import EXIT_FAILED, EXIT_NOT_RUNNABLE, EXIT_OK, default_out_dir, print
 from .mission import LoadedMission, Selection, load_mission
 from .mission.runtime import seed_blackboard, site_setup
 from .inspection_report import InspectionScorer
+from .dump_report import DumpRecorder
 from .mission_report import TruthRecorder, mission_results
 from .progress import Progress
 from .registry import LoadFailed, RegistryError, default_registry
@@ -206,7 +207,8 @@ def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selecti
     context.bind(backend, instances)
     settings = RunSettings(mission.spec.executive.tick_rate_hz, mission.spec.executive.max_duration_s)
     report = _report(mission, "error", "", backend_label, seed, built, [])
-    truth = TruthRecorder(backend, inspections=InspectionScorer(backend, context.log))
+    truth = TruthRecorder(backend, inspections=InspectionScorer(backend, context.log),
+                          dumps=DumpRecorder(backend, context.log, mission.dump_area()))
     mapper = instances.get("mapping")
     progress = Progress(context.log, lambda: _map_within(mapper, mission), live=progress_display)
 

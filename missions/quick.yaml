@@ -25,7 +25,7 @@ tolerances:
 base_locations:
   - {x: 0.0, y: 0.0}
 
-dump_site: {x: 2.0, y: -5.0, release_height: 1.5}
+dump_site: {x: 4.0, y: -4.6, radius: 2.3, release_height: 1.5}   # the pile stays in this disc, at most 1.0 m high
 
 inspection:
   swing_range: 60      # deg, swing-only sweep centred on the ROI

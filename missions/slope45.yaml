@@ -18,7 +18,7 @@ description: 45 deg upward slope, 3.5 m wide and 1.5 m high, three base location
 machine: machines/hx300.yaml
 
 site:
-  area: {x: [-8, 14], y: [-6, 13]}
+  area: {x: [-10, 14], y: [-6, 13]}
   cell: 0.1
   ground:
     kind: uneven
@@ -43,7 +43,10 @@ base_locations:
   - {x: -1.0, y: 3.5, yaw: 0}
   - {x: -1.0, y: 4.6, yaw: 0}
 
-dump_site: {x: -6.0, y: 3.5, release_height: 1.5}
+dump_site:
+  vertices: [[-6.5, 9.9], [-8.1, 7.6], [-8.7, 5.5], [-8.8, 3.5], [-8.7, 1.5], [-8.1, -0.6], [-6.5, -2.9],
+             [-4.1, 0.0], [-4.8, 1.3], [-5.0, 2.5], [-5.0, 4.5], [-4.8, 5.7], [-4.1, 7.0]]
+  release_height: 2.0   # m: the pile stays at most 1.5 m high (the default 0.5 m below it)
 
 inspection:
   swing_range: 60      # deg, swing-only sweep (+-30 deg about the ROI)

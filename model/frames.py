@@ -111,12 +111,31 @@ class Transform:
 
 @dataclass(frozen=True)
 class BasePose:
-    """Pose of the crawler on the site: position of the swing axis at track bottom and heading."""
+    """Pose of the crawler on the site: position of the swing axis at track bottom, heading, and tilt.
+
+    ``roll`` and ``pitch`` are the crawler's tilt on the ground it stands on (URDF order:
+    ``R = Rz(yaw) Ry(pitch) Rx(roll)``), as the cabin IMU measures it; 2 deg of tilt moves the
+    bucket 24 cm at 7 m reach, so every pose carries it.
+    """
 
     x: float = 0.0
     y: float = 0.0
     z: float = 0.0
     yaw: float = 0.0  # radians, about site z
+    roll: float = 0.0  # radians, about the crawler's x (forward) axis
+    pitch: float = 0.0  # radians, about its y axis (positive: nose down)
+
+    @property
+    def level(self) -> bool:
+        return self.roll == 0.0 and self.pitch == 0.0
+
+    def rotation(self) -> FloatArray:
+        """Base frame -> site frame rotation (3, 3)."""
+        return rot_z(self.yaw) if self.level else rpy_matrix(self.roll, self.pitch, self.yaw)
+
+    def tilt(self) -> FloatArray:
+        """The tilt alone, ``Ry(pitch) Rx(roll)`` (identity on level ground)."""
+        return np.eye(3) if self.level else rot_y(self.pitch) @ rot_x(self.roll)
 
     def transform(self) -> Transform:
-        return Transform(rot_z(self.yaw), np.array([self.x, self.y, self.z]))
+        return Transform(self.rotation(), np.array([self.x, self.y, self.z]))

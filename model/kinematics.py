@@ -195,11 +195,15 @@ class ArmKinematics:
         """Arm-plane points ``(..., 2)`` at swing angles ``(...)`` -> site-frame points ``(..., 3)``."""
         base = base or BasePose()
         planar = np.asarray(planar, dtype=float)
-        heading = np.asarray(swing, dtype=float) + base.yaw
         r, z = planar[..., 0], planar[..., 1]
-        c, s = np.cos(heading), np.sin(heading)
         y0 = self.arm_offset
-        return np.stack([base.x + c * r - s * y0, base.y + s * r + c * y0, base.z + z], axis=-1)
+        if base.level:
+            heading = np.asarray(swing, dtype=float) + base.yaw
+            c, s = np.cos(heading), np.sin(heading)
+            return np.stack([base.x + c * r - s * y0, base.y + s * r + c * y0, base.z + z], axis=-1)
+        c, s = np.cos(swing), np.sin(swing)  # in the tilted base frame, then to the site
+        local = np.stack(np.broadcast_arrays(c * r - s * y0, s * r + c * y0, z), axis=-1)
+        return local @ base.rotation().T + np.array([base.x, base.y, base.z])
 
     def tip_position(self, q: ArrayLike, base: BasePose | None = None) -> FloatArray:
         """Site-frame position of the middle of the cutting edge, ``(..., 3)``."""
@@ -238,7 +242,8 @@ class ArmKinematics:
         r1, z1 = r2 + l1 * np.cos(phi1), z2 + l1 * np.sin(phi1)
         r = self.geometry.boom_foot[0] + r1
         z = self.geometry.boom_foot[1] + z1
-        heading = q[..., 0] + base.yaw
+        level = base.level
+        heading = q[..., 0] + (base.yaw if level else 0.0)  # tilted: worked in the base frame, rotated below
         c, s = np.cos(heading), np.sin(heading)
         y0 = self.arm_offset
         jac = np.zeros(q.shape[:-1] + (4, 4))
@@ -251,7 +256,12 @@ class ArmKinematics:
             jac[..., 1, j + 1] = s * dr
             jac[..., 2, j + 1] = dz
             jac[..., 3, j + 1] = inv
-        tip = np.stack([base.x + c * r - s * y0, base.y + s * r + c * y0, base.z + z], axis=-1)
+        if level:
+            tip = np.stack([base.x + c * r - s * y0, base.y + s * r + c * y0, base.z + z], axis=-1)
+            return tip, jac
+        rotation = base.rotation()
+        tip = np.stack([c * r - s * y0, s * r + c * y0, z], axis=-1) @ rotation.T + np.array([base.x, base.y, base.z])
+        jac[..., :3, :] = np.einsum("ij,...jk->...ik", rotation, jac[..., :3, :])
         return tip, jac
 
     def moment_arms_of(self, q: ArrayLike) -> FloatArray:

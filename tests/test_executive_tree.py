@@ -113,7 +113,7 @@ def test_every_node_type_builds_the_py_trees_node(registry):
     assert inspect.config.boom_angle == pytest.approx(math.radians(20.5))
     assert survey.config.passes == 2
     assert {u.kind for u in built.unbuilt} == {"Survey"}
-    assert built.required_plugins() == {"inspection", "mpc"}
+    assert built.required_plugins() == {"inspection", "mapping", "mpc"}  # MoveBase relocalises with the mapping plugin
 
 
 def test_unbuilt_leaves_say_where_they_are_written(registry):

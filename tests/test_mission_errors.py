@@ -112,3 +112,24 @@ def test_the_console_script_shows_no_traceback():
     assert "Traceback" not in result.stdout + result.stderr
     assert f"{DATA / 'wrong_type_list.yaml'}:12:17: base_locations: Input should be a valid list" in result.stderr
     assert f"{DATA / 'yaml_syntax.yaml'}:8:65: (top level): YAML syntax error" in result.stderr
+
+
+def test_the_old_slope45_dump_site_is_refused_inside_the_tail_swing_envelope(tmp_path, capsys):
+    """slope45's dump site before it became an area — a point 5 m behind the three base locations — read as a
+    disc of the default 1.5 m radius reaches to 3.5-3.6 m from their swing axes: inside the 3.2 m tail swing
+    plus the 0.5 m the pile keeps clear of it. Located at the radius (the centre itself is clear of it)."""
+    text = (Path(__file__).parents[1] / "missions" / "slope45.yaml").read_text()
+    start = text.index("dump_site:\n")
+    end = text.index("\n\n", start)
+    text = text[:start] + "dump_site: {x: -6.0, y: 3.5, release_height: 1.5}" + text[end:]
+    text = text.replace("machine: machines/hx300.yaml", "machine: hx300")
+    path = tmp_path / "old_dump.yaml"
+    path.write_text(text)
+    line = text[:text.index("dump_site:")].count("\n") + 1
+    rc, _, err = validate(capsys, path)
+    assert rc == 2
+    within = {0: "3.62", 1: "3.50", 2: "3.62"}  # the middle base location stands straight in front of it
+    for i, distance in within.items():
+        assert (f"{path}:{line}:12: dump_site.radius: the dump area comes within {distance} m of base_locations[{i}]'s "
+                f"swing axis") in err, err
+    assert "make the radius at most 1.30 m" in err

@@ -25,7 +25,7 @@ from earthcut.plugins.mapping.kalman_grid import KalmanGridMapper
 QUICK = (Path(__file__).resolve().parents[1] / "missions" / "quick.yaml").read_text()
 MOVED = (QUICK.replace("area: {x: [-6, 12], y: [-7, 7]}", "area: {x: [10, 34], y: [-7, 7]}")
          .replace("toe: 5.0", "toe: 21.0").replace("centre: [7.0, 0.0]", "centre: [23.0, 0.0]")
-         .replace("{x: 0.0, y: 0.0}", "{x: 16.0, y: 0.0}").replace("{x: 2.0, y: -5.0,", "{x: 18.0, y: -5.0,"))
+         .replace("{x: 0.0, y: 0.0}", "{x: 16.0, y: 0.0}").replace("{x: 4.0, y: -4.6,", "{x: 20.0, y: -4.6,"))
 
 
 @pytest.fixture(autouse=True)

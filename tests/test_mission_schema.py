@@ -77,9 +77,11 @@ def test_site_setup_starts_at_the_first_base_location():
     setup = site_setup(m)
     assert setup.initial_heights.shape == setup.grid.shape
     assert (setup.start.x, setup.start.y) == (-1.0, 2.4)
-    x, y, z = setup.dump_site
-    assert (x, y) == (-6.0, 3.5)
-    assert z == pytest.approx(float(heights(m.spec.site.ground, x, y)) + 1.5)  # ground + release height
+    x, y, z = setup.dump_site  # the dump area's centroid at its release height
+    area = m.dump_area()
+    assert (x, y) == pytest.approx(area.centre)
+    assert area.contains(x, y) and area.release_height == 2.0 and area.max_pile_height == 1.5
+    assert z == pytest.approx(float(heights(m.spec.site.ground, x, y)) + 2.0)  # ground + release height
 
 
 def test_angles_are_degrees_in_files_and_radians_inside(tmp_path):
@@ -228,3 +230,27 @@ def test_a_file_that_is_not_a_mapping_is_refused(tmp_path):
     [message] = caught.value.messages
     assert message.file == str(tmp_path / "list.yaml") and (message.line, message.column) == (1, 1)
     assert message.message.startswith("a mission file is a mapping of sections")
+
+
+def test_a_dump_site_is_a_disc_or_a_polygon_that_the_blackboard_gets_as_an_area(tmp_path):
+    """quick.yaml's disc; a file from before the dump site became an area (x, y, release_height) is a disc of the
+    default 1.5 m with the pile 0.5 m below the release; a polygon's centre is its centroid. The area's floor is
+    the initial ground (quick's slope rises past x = 5 m, under the disc's east side)."""
+    import numpy as np
+
+    from earthcut.executive.mission.schema import DEFAULT_DUMP_RADIUS
+
+    quick = load_mission(MISSIONS / "quick.yaml").dump_area()
+    assert quick.centre == pytest.approx((4.0, -4.6)) and (quick.release_height, quick.max_pile_height) == (1.5, 1.0)
+    assert quick.contains(6.2, -4.6) and not quick.contains(6.4, -4.6)
+    assert quick.floor_at(6.2, -4.6) == pytest.approx(float(heights(load_mission(MISSIONS / "quick.yaml").spec
+                                                                    .site.ground, 6.2, -4.6)), abs=0.01)
+    old = load_text(tmp_path, QUICK.replace("{x: 4.0, y: -4.6, radius: 2.3, release_height: 1.5}",
+                                            "{x: 2.0, y: -5.0, release_height: 1.2}"), "old.yaml").dump_area()
+    radius = np.hypot(*(np.asarray(old.outline) - [2.0, -5.0]).T)
+    assert radius == pytest.approx(DEFAULT_DUMP_RADIUS) and old.max_pile_height == pytest.approx(0.7)
+    square = load_text(tmp_path, QUICK.replace(
+        "{x: 4.0, y: -4.6, radius: 2.3, release_height: 1.5}",
+        "{vertices: [[2, -4], [4, -4], [4, -6], [2, -6]], release_height: 2.0, max_pile_height: 1.2}"),
+        "square.yaml").dump_area()
+    assert square.centre == pytest.approx((3.0, -5.0)) and square.max_pile_height == 1.2

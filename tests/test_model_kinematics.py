@@ -60,6 +60,26 @@ def test_swing_and_base_pose_move_the_tip_rigidly(machine):
     np.testing.assert_allclose(tip, [10.0 + r * np.cos(heading), -4.0 + r * np.sin(heading), 1.5 + z], atol=1e-12)
 
 
+def test_a_tilted_crawler_carries_the_tip_with_it(machine):
+    """Nose down 2 deg: a tip 7 m ahead drops 7 sin(2 deg) = 24 cm; rolled, a tip straight ahead only moves sideways
+    by the arm offset's share, and every pose equals the crawler's rigid transform of the level one."""
+    kin = machine.kinematics
+    q = machine.mid_stroke()
+    q[0] = 0.0
+    level = kin.tip_position(q)
+    r, z = kin.planar(q).tip
+    pitched = kin.tip_position(q, BasePose(pitch=np.radians(2.0)))
+    assert pitched[2] - level[2] == pytest.approx(-r * np.sin(np.radians(2.0)) + z * (np.cos(np.radians(2.0)) - 1),
+                                                  abs=1e-12)
+    base = BasePose(x=3.0, y=-1.0, z=0.4, yaw=0.8, roll=np.radians(1.5), pitch=np.radians(-2.5))
+    qs = random_configurations(machine, 50, seed=4)
+    np.testing.assert_allclose(kin.tip_position(qs, base), base.transform().apply(kin.tip_position(qs)), atol=1e-12)
+    frames = kin.link_transforms(qs, base)
+    level_frames = kin.link_transforms(qs)
+    np.testing.assert_allclose(frames["bucket"].translation,
+                               base.transform().apply(level_frames["bucket"].translation), atol=1e-12)
+
+
 def test_angle_length_round_trip(machine):
     kin = machine.kinematics
     q = random_configurations(machine, 20000)
@@ -71,7 +91,13 @@ def test_tip_jacobian_matches_finite_differences(machine):
     q = random_configurations(machine, 300, seed=1)
     q[:, 1:] = np.clip(q[:, 1:], machine.length_min + 1e-4, machine.length_max - 1e-4)
     base = BasePose(x=2.0, y=1.0, z=0.3, yaw=0.7)
-    _, jac = kin.tip_jacobian(q, base)
+    check_tip_jacobian(kin, q, base)
+    check_tip_jacobian(kin, q, BasePose(x=2.0, y=1.0, z=0.3, yaw=0.7, roll=0.03, pitch=-0.04))  # tilted
+
+
+def check_tip_jacobian(kin, q, base):
+    tip, jac = kin.tip_jacobian(q, base)
+    np.testing.assert_allclose(tip, kin.tip_position(q, base), atol=1e-12)
     h = 1e-6
     for j in range(4):
         dq = np.zeros(4)

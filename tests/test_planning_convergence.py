@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from earthcut.executive.mission.loader import base_poses
+from earthcut.executive.mission.loader import base_poses, dump_area
 from earthcut.executive.mission.schema import Mission
 from earthcut.model import BasePose, GridSpec
 from earthcut.model.grid import HeightMap
@@ -140,7 +140,7 @@ def test_the_papers_45_degree_face_is_tip_graded_over_the_whole_roi(machine, pla
     the target, and on average within 3 cm (the paper's result on the real machine: 7.4 cm).
     """
     spec = validate(Mission, read_yaml(SLOPE45))
-    base, dump, target = base_poses(spec)[1], (spec.dump_site.x, spec.dump_site.y), spec.target
+    base, dump, target = base_poses(spec)[1], dump_area(spec).centre, spec.target
     grid = GridSpec.covering(spec.site.area.x, spec.site.area.y, spec.site.cell)
     left = UnevenTerrain(kind="uneven", amplitude=0.03, wavelength=1.5, seed=7,
                          base=target.model_copy(update={"base_height": target.base_height + 0.15}))

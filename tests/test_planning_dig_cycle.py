@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dump_replay import replay_dump
+
 from earthcut.backends.base import SiteSetup
 from earthcut.backends.sim import scenarios
 from earthcut.backends.sim.backend import SimBackend
@@ -16,7 +18,6 @@ from earthcut.executive.mission.loader import base_poses
 from earthcut.executive.mission.schema import Mission
 from earthcut.model import BasePose, GridSpec
 from earthcut.model.grid import HeightMap
-from earthcut.model.messages import ActuatorCommand
 from earthcut.model.terrain import PlaneTerrain, rasterize
 from earthcut.model.yamlfile import read_yaml, validate
 from earthcut.plugins.planning import Outcome, ProfileKind
@@ -171,23 +172,9 @@ def test_dumped_soil_lands_on_the_dump_site(machine, planner, dump, mound_height
     assert plan.ok, plan.message
     sim = SimBackend(machine, site, scenarios.quiet(), seed=0)
     sim.start()
-    convey, opening = plan.phase("convey"), plan.phase("dump")
-    sim.place_arm(convey.q[0])
     load = min(plan.expected_volume, sim.soil.capacity)
-    sim.soil.bucket = load
-    before = sim.ground_truth().heights.copy()
-    dt = 0.05
-    for traj in (convey, opening):
-        for tau in np.arange(dt, traj.duration + dt, dt):
-            sim.place_arm(traj.sample(min(tau, traj.duration)))
-            sim.command(ActuatorCommand(time=sim.now(), velocities=np.zeros(4), hold=1.0))
-            sim.advance(dt)
-    for _ in range(40):  # let the falling soil land
-        sim.place_arm(opening.q[-1])
-        sim.advance(dt)
+    gain, gx, gy = replay_dump(sim, plan, load)
     assert sim.soil.bucket < 0.02 * sim.soil.capacity and sim.soil.air_volume() == 0.0
-    gx, gy = sim.terrain.grid.centres()
-    gain = np.clip(sim.ground_truth().heights - before, 0.0, None)
     assert gain.sum() * sim.terrain.grid.cell**2 == pytest.approx(load, rel=0.02)
     centroid = np.array([(gx * gain).sum(), (gy * gain).sum()]) / gain.sum()
     assert np.hypot(*(centroid - np.array(dump))) < 0.5, centroid

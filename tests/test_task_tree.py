@@ -88,6 +88,7 @@ def test_a_share_that_falls_out_of_tolerance_after_its_base_location_is_done_is_
     text = open("missions/quick.yaml").read()
     for old, new in (("machine: hx300", "machine: " + str(Path("missions/machines/hx300.yaml").resolve())),
                      ("  - {x: 0.0, y: 0.0}", "  - {x: 0.0, y: -0.6}\n  - {x: 0.0, y: 0.6}"),
+                     ("radius: 2.3", "radius: 1.9"),  # the dump area clear of the tail swing at both
                      ("swing_range: 60", "swing_range: 40"), ("stereo_pairs: 12", "stereo_pairs: 6")):
         assert old in text
         text = text.replace(old, new)

@@ -36,6 +36,7 @@ class ArmFrame:
     offset: float  # lateral offset of the arm plane from the swing axis [m]
     e_r: FloatArray  # (3,) radial unit vector of the arm plane (site)
     e_l: FloatArray  # (3,) lateral unit vector (site), along the cutting edge
+    e_z: FloatArray  # (3,) the arm plane's up (site z on level ground; the crawler's up when it is tilted)
     pivots: tuple[tuple[float, float], ...]  # (r, z) of boom foot, stick pin, bucket pin
     tip_plane: tuple[float, float]  # (r, z)
     tip: FloatArray  # (3,) site
@@ -43,9 +44,8 @@ class ArmFrame:
 
     def to_site(self, r: float, z: float) -> FloatArray:
         """Site position of an arm-plane point ``(r, z)`` (the model's ``plane_to_site``)."""
-        c, s = self.e_r[0], self.e_r[1]
-        base, offset = self.base, self.offset
-        return np.array([base.x + c * r - s * offset, base.y + s * r + c * offset, base.z + z])
+        base = self.base
+        return np.array([base.x, base.y, base.z]) + r * self.e_r + self.offset * self.e_l + z * self.e_z
 
     def bucket_point(self, local: FloatArray) -> FloatArray:
         """Site position of a point given in the bucket's 2D frame."""
@@ -66,7 +66,7 @@ class ArmFrame:
     def joint_torques(self, force: FloatArray) -> FloatArray:
         """Torques about the four joint axes (swing, boom, stick, bucket) of a site-frame force at the tip."""
         r, z = self.tip_plane
-        f_r, f_l, f_z = float(force @ self.e_r), float(force @ self.e_l), float(force[2])
+        f_r, f_l, f_z = float(force @ self.e_r), float(force @ self.e_l), float(force @ self.e_z)
         torques = np.empty(4)
         torques[0] = r * f_l - self.offset * f_r  # about the swing axis
         for j, (pr, pz) in enumerate(self.pivots):
@@ -81,8 +81,11 @@ class ArmFrame:
             v_r -= rate * (z - pz)
             v_z += rate * (r - pr)
         w = float(theta_rate[0])
-        return v_r * self.e_r + v_z * np.array([0.0, 0.0, 1.0]) + w * (r * self.e_l - self.offset * self.e_r)
+        return v_r * self.e_r + v_z * self.e_z + w * (r * self.e_l - self.offset * self.e_r)
 
+
+_UP = np.array([0.0, 0.0, 1.0])
+_UP.setflags(write=False)
 
 #: joint-angle step of the central differences that give the moment arms [rad]
 ARM_STEP = 1e-5
@@ -119,14 +122,18 @@ def arm_frame(kin: ArmKinematics, theta: FloatArray, base: BasePose,
     stick = (foot_r + l1 * math.cos(p1), foot_z + l1 * math.sin(p1))
     pin = (stick[0] + l2 * math.cos(p2), stick[1] + l2 * math.sin(p2))
     tip_plane = (pin[0] + l3 * math.cos(p3), pin[1] + l3 * math.sin(p3))
-    heading = float(theta[0]) + base.yaw
-    c, s = math.cos(heading), math.sin(heading)
-    e_r = np.array([c, s, 0.0])
-    e_l = np.array([-s, c, 0.0])
     y0 = kin.arm_offset
-    tip = np.array([base.x + c * tip_plane[0] - s * y0, base.y + s * tip_plane[0] + c * y0, base.z + tip_plane[1]])
+    if base.level:
+        heading = float(theta[0]) + base.yaw
+        c, s = math.cos(heading), math.sin(heading)
+        e_r, e_l, e_z = np.array([c, s, 0.0]), np.array([-s, c, 0.0]), _UP
+    else:
+        c, s = math.cos(float(theta[0])), math.sin(float(theta[0]))
+        rotation = base.rotation()
+        e_r, e_l, e_z = rotation @ np.array([c, s, 0.0]), rotation @ np.array([-s, c, 0.0]), rotation[:, 2].copy()
+    tip = np.array([base.x, base.y, base.z]) + tip_plane[0] * e_r + y0 * e_l + tip_plane[1] * e_z
     if lengths is None:
         q, arms, _ = lengths_and_arms(kin, theta)
     else:
         q, arms = lengths
-    return ArmFrame(theta, q, arms, base, y0, e_r, e_l, ((foot_r, foot_z), stick, pin), tip_plane, tip, p3)
+    return ArmFrame(theta, q, arms, base, y0, e_r, e_l, e_z, ((foot_r, foot_z), stick, pin), tip_plane, tip, p3)

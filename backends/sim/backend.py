@@ -39,7 +39,7 @@ from earthcut.model.messages import ActuatorCommand, Fault, FaultSeverity, Lidar
 from .arm import ArmFrame, arm_frame, lengths_and_arms
 from .camera import StereoRenderer
 from .config import SimConfig
-from .crawler import DrivePlan
+from .crawler import DrivePlan, OdometryError, SlippingDrive, settled_tilt
 from .hydraulics_sim import ActuatorModel
 from .lidar import LidarSensor, Scatterer, TerrainBlocks
 from .loads import LoadModel, pressures_from_torques, rock_force
@@ -108,8 +108,8 @@ class SimBackend(Backend):
 
         # -- random streams: one seed sequence, one child per consumer
         seq = np.random.SeedSequence(seed if config.noise_seed is None else config.noise_seed)
-        self._rng_proprio, self._rng_cabin, self._rng_boom, self._rng_camera = (
-            np.random.default_rng(s) for s in seq.spawn(4))
+        (self._rng_proprio, self._rng_cabin, self._rng_boom, self._rng_camera, self._rng_odometry,
+         self._rng_tilt) = (np.random.default_rng(s) for s in seq.spawn(6))
 
         # -- machine
         self.world = ArmWorld(machine, site.start, self.dt, config.physics_substeps)
@@ -144,8 +144,9 @@ class SimBackend(Backend):
         self._faults: list[Fault] = []
         self._command: ActuatorCommand | None = None
         self._pilot: FloatArray | None = None  # (4, 2) bar, in force from a valve controller (pilot mode)
-        self._base = site.start
-        self._drive: DrivePlan | None = None
+        self._base = site.start  # where the crawler truly is
+        self._odometry = site.start  # where its odometry says it is (the same at the start: the site's origin)
+        self._drive: SlippingDrive | None = None
         self._scans: list[LidarScan] = []
         self._next_scan: dict[str, int] = {}
         self._last_stereo = -math.inf
@@ -171,6 +172,7 @@ class SimBackend(Backend):
             self._sensing = True
             return
         self.repose.settle(max_sweeps=200)  # ground that cannot stand as given slides first
+        self._settle_crawler()
         self.world.reset_joints(self._theta)
         self.world.step()  # a zero-velocity step: the motors take up gravity, pressures follow
         self._theta, self._theta_rate, self._torques = self.world.joint_states()
@@ -313,7 +315,11 @@ class SimBackend(Backend):
                         FaultSeverity.WARNING)
             return
         spec = self.machine.spec.undercarriage
-        self._drive = DrivePlan.plan(self._base, target, self.now(), spec.drive_speed, math.radians(spec.turn_rate))
+        plan = DrivePlan.plan(self._odometry, target, self.now(), spec.drive_speed, math.radians(spec.turn_rate))
+        odo, scale = self.cfg.odometry, self.cfg.noise_scale
+        error = OdometryError.draw(self._rng_odometry, odo.travel_error * scale, odo.lateral_error * scale,
+                                   odo.heading_error * scale)
+        self._drive = SlippingDrive(plan, self._base, error)
         # the machine knows it is driving from the command on, not from the next sample
         self._measured = dataclasses.replace(self._measured, moving_base=True)
 
@@ -364,7 +370,13 @@ class SimBackend(Backend):
 
     @property
     def base(self) -> BasePose:
+        """The crawler's true pose (the measured state carries the odometry's)."""
         return self._base
+
+    @property
+    def odometry(self) -> BasePose:
+        """The crawler pose the track odometry reports."""
+        return self._odometry
 
     @property
     def true_q(self) -> FloatArray:
@@ -387,6 +399,24 @@ class SimBackend(Backend):
         if result.ok:
             return np.asarray(result.q, dtype=float)
         return self.machine.mid_stroke()
+
+    def _settle_crawler(self) -> None:
+        """The crawler takes the attitude of the ground under its tracks; the cabin IMU measures it.
+
+        The measured roll and pitch are the IMU's averaged over the second after the machine
+        stops (its 1-sigma noise over the 100 readings of that second), held until the next drive.
+        """
+        u = self.machine.spec.undercarriage
+        roll, pitch = settled_tilt(self.terrain.sample, self._base, u.length, u.track_gauge, u.track_width)
+        self._base = dataclasses.replace(self._base, roll=roll, pitch=pitch)
+        imu = self.machine.spec.sensors.imus.get("cabin")
+        sigma = (float(imu.noise) if imu is not None else 0.0) * self.cfg.noise_scale / 10.0
+        noise = sigma * self._rng_tilt.standard_normal(2)
+        self._odometry = dataclasses.replace(self._odometry, roll=roll + float(noise[0]),
+                                             pitch=pitch + float(noise[1]))
+        self.world.set_base(self._base)
+        self._frames_cache.clear()
+        self._boxes_cache = None
 
     def _steps_per_scan(self, lidar: LidarSensor) -> int:
         return max(int(round(self.cfg.control_rate / lidar.rate)), 1)
@@ -419,7 +449,7 @@ class SimBackend(Backend):
 
     def _measured_state(self) -> MachineState:
         """The measured state from the noise drawn by the last ``_update_kinematics(measure=True)``."""
-        return self.proprio.state(self.now(), self._q_measured, self._q_rate, self._pressures, self._base,
+        return self.proprio.state(self.now(), self._q_measured, self._q_rate, self._pressures, self._odometry,
                                   self._drive is not None)
 
     def _fault(self, code: int, source: str, message: str, severity: FaultSeverity) -> None:
@@ -449,12 +479,18 @@ class SimBackend(Backend):
 
         # crawler
         if self._drive is not None:
-            self._base = self._drive.pose(t + dt)
-            self.world.set_base(self._base)
-            self._update_kinematics()
-            self._edge = self._edge_now()
+            tilt = dict(roll=self._base.roll, pitch=self._base.pitch)  # held while driving; settles on arrival
+            measured = dict(roll=self._odometry.roll, pitch=self._odometry.pitch)
+            self._base = dataclasses.replace(self._drive.true_pose(t + dt), **tilt)
+            self._odometry = dataclasses.replace(self._drive.odometry(t + dt), **measured)
             if self._drive.done(t + dt):
                 self._drive = None
+                self._settle_crawler()
+            self.world.set_base(self._base)
+            self._frames_cache.clear()
+            self._boxes_cache = None
+            self._update_kinematics()
+            self._edge = self._edge_now()
             if self.collision is not None and np.hypot(*(self.collision.centre() - [self._base.x, self._base.y])) > 2.0:
                 self.collision.recentre((self._base.x, self._base.y))
 
@@ -595,7 +631,7 @@ class SimBackend(Backend):
         if stream is not None and self.cfg.falling_dirt_fraction > 0.0:
             xy, top, bottom = stream
             if top > bottom + 0.05:
-                rotation = np.column_stack([self._frame.e_r, self._frame.e_l, [0.0, 0.0, 1.0]])  # along the arm
+                rotation = np.column_stack([self._frame.e_r, self._frame.e_l, self._frame.e_z])  # along the arm
                 half = np.array([0.25, 0.5 * self.machine.spec.bucket.width, 0.5 * (top - bottom)])
                 out.append(Scatterer(np.array([xy[0], xy[1], 0.5 * (top + bottom)]), self.cfg.falling_dirt_fraction,
                                      rotation=rotation, half_extents=half))
@@ -605,8 +641,8 @@ class SimBackend(Backend):
         """Link frames of the true or measured configuration, computed once per step."""
         cached = self._frames_cache.get(which)
         if cached is None or cached[0] != self._step_count:
-            q = self._q if which == "true" else self._measured.q
-            cached = (self._step_count, self.machine.link_transforms(q, self._base))
+            q, base = (self._q, self._base) if which == "true" else (self._measured.q, self._odometry)
+            cached = (self._step_count, self.machine.link_transforms(q, base))
             self._frames_cache[which] = cached
         return cached[1]
 
@@ -627,6 +663,9 @@ class SimBackend(Backend):
         true_pose = self._sensor_pose(name, "true")
         points = lidar.scan(self.terrain, self.blocks, true_pose, self._boxes(), self._lidar_rng[name],
                             self.cfg.noise_scale, self._scatterers(), self._rigid[name])
-        pose = true_pose if self.cfg.scan_pose == "true" else self._sensor_pose(name, "measured")
+        if self.cfg.scan_pose == "true":
+            pose, base = true_pose, self._base
+        else:
+            pose, base = self._sensor_pose(name, "measured"), self._odometry
         return LidarScan(sensor=name, time=self.now(), points=points, pose=pose, q=self._measured.q.copy(),
-                         base=self._base)
+                         base=base)

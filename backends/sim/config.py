@@ -64,6 +64,20 @@ class ValveSettings(_Section):
         return ValveParameters(**self.model_dump())
 
 
+class OdometrySettings(_Section):
+    """How far a drive's true motion departs from what the track odometry counts (1 sigma, per drive) [E].
+
+    Tracks slip a few per cent on soil; a spot turn skids, and the heading the machine ends a
+    drive with is off by a fraction of a degree. Scaled by ``noise_scale``.
+    """
+
+    travel_error: Annotated[float, Field(ge=0, le=0.5)] = Field(
+        0.03, description="share of the planned displacement lost or gained to slip")
+    lateral_error: Annotated[float, Field(ge=0, le=0.5)] = Field(
+        0.02, description="sideways creep per metre of displacement")
+    heading_error: degrees(ge=0, le=20) = Field(0.5, description="heading error at the end of a drive [deg]")
+
+
 class SimConfig(BackendConfig):
     """``SimBackend.Config``."""
 
@@ -110,6 +124,7 @@ class SimConfig(BackendConfig):
     valve_pressure_drop_bar: Annotated[float, Field(ge=0, le=100)] = Field(
         15.0, description="supply-side pressure drop across a fully open valve [bar]")
     noise_seed: int | None = Field(None, description="seed of the sensor noise (default: the run's seed)")
+    odometry: OdometrySettings = Field(default_factory=lambda: OdometrySettings())
 
     def soil_parameters(self) -> SoilParameters:
         """The soil with the angle overrides applied."""

@@ -81,8 +81,8 @@ class LoadModel:
     def loads(self, frame: ArmFrame, tip_velocity: FloatArray, depth: float, bucket_soil: float,
               dt: float = 0.01) -> ArmLoad:
         """Digging resistance and soil weight for the next ``dt`` seconds."""
-        e_r, e_l = frame.e_r, frame.e_l
-        v_r, v_l, v_z = float(tip_velocity @ e_r), float(tip_velocity @ e_l), float(tip_velocity[2])
+        e_r, e_l, e_z = frame.e_r, frame.e_l, frame.e_z
+        v_r, v_l, v_z = float(tip_velocity @ e_r), float(tip_velocity @ e_l), float(tip_velocity @ e_z)
         speed = math.sqrt(v_r * v_r + v_l * v_l + v_z * v_z)
         dig = np.zeros(3)
         if depth > 0.0 and speed > 1e-6:
@@ -96,7 +96,7 @@ class LoadModel:
             normal = np.array([-travel[1], travel[0]])  # the side of the travel away from the bucket bottom
             in_plane = (-along * travel + across * normal) * (plane_speed / speed)
             lateral = -along * v_l / speed
-            dig = in_plane[0] * e_r + in_plane[1] * np.array([0.0, 0.0, 1.0]) + lateral * e_l
+            dig = in_plane[0] * e_r + in_plane[1] * e_z + lateral * e_l
         load_point = frame.bucket_point(self.load_centroid)
         weight = np.array([0.0, 0.0, -self.soil.density * bucket_soil * GRAVITY])
         return ArmLoad(dig, weight, frame.tip.copy(), load_point)

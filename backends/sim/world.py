@@ -107,9 +107,10 @@ class ArmWorld:
     def set_base(self, base: BasePose) -> None:
         """Place the crawler: PyBullet poses the base's centre of mass, so offset by it."""
         com = self._base_com
-        c, s = math.cos(base.yaw), math.sin(base.yaw)
-        position = [base.x + c * com[0] - s * com[1], base.y + s * com[0] + c * com[1], base.z + com[2]]
-        self.client.resetBasePositionAndOrientation(self.robot, position, _quaternion_z(base.yaw))
+        position = (np.array([base.x, base.y, base.z]) + base.rotation() @ com).tolist()
+        orientation = (_quaternion_z(base.yaw) if base.level
+                       else list(self.client.getQuaternionFromEuler([base.roll, base.pitch, base.yaw])))
+        self.client.resetBasePositionAndOrientation(self.robot, position, orientation)
 
     def restore(self, theta: FloatArray, rate: FloatArray) -> None:
         """Put the joints back to a state (to redo a step), motors and loads as they are set."""

@@ -13,8 +13,10 @@ Each failing check points at the exact item (``base_locations[2]``, ``roi.vertic
   footprint (and a working margin) off the ROI where it stands and all along the straight
   drive from one base location to the next — one machine stands at them one at a time, so
   lanes a bucket width apart along a face are fine,
-* the dump site is in the site area, off the ROI, and within reach of every base
-  location at its release height,
+* the dump area (a disc or a polygon) is in the site area, off the ROI by a bucket width, within
+  dump reach of every base location at its release height and everywhere within reach of some
+  base location, and outside every base location's tail-swing envelope (the house's
+  ``upper.tail_swing_radius``) by ``SWING_CLEARANCE``,
 * the target needs no fill beyond the tip-grading threshold (earthcut only cuts),
 * the inspection's boom angle is one the boom can hold.
 """
@@ -26,13 +28,14 @@ import math
 
 import numpy as np
 
+from earthcut.model.dump_area import SWING_CLEARANCE, can_dump_over, envelope_clearance, polygon_centroid
 from earthcut.model.reach import reach, sample_outline
 from earthcut.model.machine import Machine
 from earthcut.model.terrain import heights
 from earthcut.model.yamlfile import DataPath, Located, LocatedData
 
 from . import polygon
-from .loader import base_poses, roi_polygon
+from .loader import base_poses, dump_outline, roi_polygon
 from .schema import Mission, PolygonRoi
 
 #: spacing of the reach samples along the ROI outline and inside it [m]
@@ -131,8 +134,18 @@ class _Checker:
                 self.error(("base_locations", i), f"base location ({b.x:g}, {b.y:g}) lies outside the site area "
                                                   f"({box})")
         d = self.spec.dump_site
-        if not inside(d.x, d.y):
+        if not d.is_disc:
+            for i, (x, y) in enumerate(self.dump_outline):
+                if not inside(x, y):
+                    self.error(("dump_site", "vertices", i), f"dump area vertex ({x:.2f}, {y:.2f}) lies outside the "
+                                                             f"site area ({box})")
+        elif not inside(d.x, d.y):
             self.error(("dump_site",), f"the dump site ({d.x:g}, {d.y:g}) lies outside the site area ({box})")
+        elif not (x0 <= d.x - d.disc_radius and d.x + d.disc_radius <= x1 and y0 <= d.y - d.disc_radius
+                  and d.y + d.disc_radius <= y1):
+            room = min(d.x - x0, x1 - d.x, d.y - y0, y1 - d.y)
+            self.error(("dump_site", "radius"), f"the dump area (radius {d.disc_radius:g} m round ({d.x:g}, {d.y:g})) "
+                                                f"reaches out of the site area ({box}); at most {room:.2f} m here")
 
     # ------------------------------------------------------------------ base locations
 
@@ -191,8 +204,7 @@ class _Checker:
         every comparison below or break the reach table's lookup.
         """
         spec = self.spec
-        points = np.vstack([self.cut_points, [[b.x, b.y] for b in spec.base_locations],
-                            [[spec.dump_site.x, spec.dump_site.y]]])
+        points = np.vstack([self.cut_points, [[b.x, b.y] for b in spec.base_locations], self.dump_points])
         ok = True
         for path, terrain in ((("site", "ground"), spec.site.ground), (("target",), spec.target)):
             z = heights(terrain, points[:, 0], points[:, 1])
@@ -229,20 +241,115 @@ class _Checker:
             self.error(path, f"{what} ({x:.2f}, {y:.2f}) is out of reach of every base location (nearest: "
                              f"base_locations[{b}] at {r.distance[p, b]:.2f} m; {limits})")
 
-    def dump_site(self) -> None:
+    @functools.cached_property
+    def dump_outline(self) -> np.ndarray:
+        return dump_outline(self.spec)
+
+    @functools.cached_property
+    def dump_points(self) -> np.ndarray:
+        """The dump area's centre, its outline every 0.25 m and a grid inside it (N, 2)."""
+        outline, _ = sample_outline(self.dump_outline, 0.25)
+        inside = polygon.grid_inside(self.dump_outline, SAMPLE_SPACING / 2)
+        return np.vstack([[self.dump_centre], outline, inside.reshape(-1, 2)])
+
+    @functools.cached_property
+    def dump_centre(self) -> tuple[float, float]:
         d = self.spec.dump_site
-        point = np.array([[d.x, d.y]])
-        ground = float(heights(self.spec.site.ground, d.x, d.y))
-        if polygon.distance_to_polygon(point[0], self.polygon) < self.machine.spec.bucket.width:
-            self.error(("dump_site",), "the dump site is on (or within a bucket width of) the region of interest")
+        return (d.x, d.y) if d.is_disc else polygon_centroid(self.dump_outline)
+
+    def dump_path(self) -> DataPath:
+        """Where a message about the dump area's extent points: its radius, or its vertices."""
+        return ("dump_site", "radius") if self.spec.dump_site.is_disc else ("dump_site", "vertices")
+
+    def dump_shape(self) -> bool:
+        """A polygonal dump area's edges do not cross and it has an area."""
+        if self.spec.dump_site.is_disc:
+            return True
+        v = self.dump_outline
+        crossing = polygon.self_intersection(v)
+        if crossing is not None:
+            i, j = crossing
+            self.error(("dump_site", "vertices", j), f"the dump area's edges cross: the edge from vertices[{i}] and "
+                                                     f"the edge from vertices[{j}] intersect; list the vertices in "
+                                                     f"order around it")
+            return False
+        if abs(polygon.area(v)) < 1e-6:
+            self.error(("dump_site", "vertices"), "the dump area has no area (its vertices lie on one line)")
+            return False
+        return True
+
+    def dump_site(self) -> None:
+        """The dump area: off the ROI, within reach everywhere, outside the tail-swing envelope (each base)."""
+        if not self.dump_shape():
             return
-        r = reach(self.machine.reach_table, self.bases, point, [[ground + d.release_height]])
-        for i in np.flatnonzero(~r.ok[0]):
-            far = r.far[0, i]
-            limits = (f"it can dump between {r.near[0, i]:.2f} and {far:.2f} m at that height" if np.isfinite(far)
+        width = self.machine.spec.bucket.width
+        points = self.dump_points
+        gap = float(polygon.distances_to_polygon(points, self.polygon).min())
+        if gap < width or polygon.contains(self.dump_outline, self.polygon).any():
+            self.error(("dump_site",), f"the dump site is on (or within a bucket width of) the region of interest: "
+                                       f"the dump area comes within {gap:.2f} m of it; keep {width:g} m between them")
+            return
+        self.dump_in_reach()
+        self.dump_off_swing_envelope()
+
+    def dump_limits(self, edge_height: float) -> tuple[float, float]:
+        """Nearest and farthest distance from the swing axis the bucket can be held over at an edge height
+        above track bottom (NaN, NaN: none)."""
+        radii = np.arange(0.0, 15.0, 0.05)
+        ok = can_dump_over(self.machine.kinematics, radii, edge_height)
+        return (float(radii[ok].min()), float(radii[ok].max())) if ok.any() else (math.nan, math.nan)
+
+    def dump_in_reach(self) -> None:
+        """Each base location can dump on the area, and every part of it can be dumped on from some base location:
+        the bucket can be held over the point with a load, its opened edge at the release height there. (A base
+        location fills the part it reaches; a part no base location reaches would never be filled.)"""
+        d = self.spec.dump_site
+        points = self.dump_points
+        edge = heights(self.spec.site.ground, points[:, 0], points[:, 1]) + d.release_height
+        axes = np.array([[b.x, b.y] for b in self.bases])
+        distance = np.linalg.norm(points[:, None, :] - axes[None, :, :], axis=-1)  # (P, B)
+        ok = can_dump_over(self.machine.kinematics, distance, edge[:, None] - np.array([b.z for b in self.bases]))
+        for i in np.flatnonzero(~ok.any(axis=0)):
+            near, far = self.dump_limits(float(edge[0] - self.bases[i].z))
+            limits = (f"it can dump between {near:.2f} and {far:.2f} m at that height" if np.isfinite(far)
                       else "it cannot lift the bucket that high there")
             self.error(("dump_site",), f"the dump site is out of reach from base_locations[{i}] "
-                                       f"({r.distance[0, i]:.2f} m away; {limits})")
+                                       f"({distance[0, i]:.2f} m away; {limits})")
+        if not ok.any(axis=0).all():
+            return
+        lost = np.flatnonzero(~ok.any(axis=1))
+        if lost.size:
+            worst = int(lost[np.argmax(distance[lost].min(axis=1))])
+            i = int(np.argmin(distance[worst]))
+            near, far = self.dump_limits(float(edge[worst] - self.bases[i].z))
+            limits = (f"which can dump between {near:.2f} and {far:.2f} m at that height" if np.isfinite(far)
+                      else "which cannot lift the bucket that high there")
+            x, y = points[worst]
+            self.error(self.dump_path(), f"part of the dump area is out of reach from every base location: "
+                                         f"({x:.2f}, {y:.2f}) is {distance[worst, i]:.2f} m from the nearest, "
+                                         f"base_locations[{i}], {limits}; make the area smaller or move it")
+
+    def dump_off_swing_envelope(self) -> None:
+        """The pile must not stand where the house and counterweight swing, at any base location."""
+        d = self.spec.dump_site
+        tail = self.machine.spec.upper.tail_swing_radius
+        clear = envelope_clearance(self.dump_points, self.bases, tail)  # (P, B) outside each tail-swing circle
+        for i in np.flatnonzero(clear.min(axis=0) < SWING_CLEARANCE):
+            nearest = int(np.argmin(clear[:, i]))
+            x, y = self.dump_points[nearest]
+            short = SWING_CLEARANCE - clear[nearest, i]
+            room = clear[0, i] - SWING_CLEARANCE  # how large a disc round the centre may be
+            if d.is_disc and room > 0:
+                fix, path = f"make the radius at most {room:.2f} m or move the area {short:.2f} m farther away", \
+                    ("dump_site", "radius")
+            elif d.is_disc:
+                fix, path = f"move the area at least {short:.2f} m farther away", ("dump_site",)
+            else:
+                fix, path = f"move its edge at least {short:.2f} m farther away", ("dump_site", "vertices")
+            self.error(path, f"the dump area comes within {clear[nearest, i] + tail:.2f} m of base_locations[{i}]'s "
+                             f"swing axis (at ({x:.2f}, {y:.2f})), into the machine's tail-swing envelope: the house "
+                             f"swings out to {tail:.2f} m (upper.tail_swing_radius) and the pile must stay "
+                             f"{SWING_CLEARANCE:g} m clear of it; {fix}")
 
     # ------------------------------------------------------------------ target
 

@@ -23,9 +23,11 @@ import pydantic
 
 from earthcut.behaviours.context import MissionContext
 from earthcut.model import machine as machine_module
+from earthcut.model.dump_area import DumpArea
 from earthcut.model.frames import BasePose
+from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.machine import Machine, build_machine, load_machine
-from earthcut.model.terrain import HeightMapTerrain, TerrainSpec, UnevenTerrain, heights
+from earthcut.model.terrain import HeightMapTerrain, TerrainSpec, UnevenTerrain, heights, rasterize
 from earthcut.model.yamlfile import (ConfigError, DataPath, Located, LocatedData,
                                      read_yaml, validate)
 
@@ -90,8 +92,14 @@ class LoadedMission:
         return MissionContext(machine=self.machine, limits=self.limits())
 
     def dump_point(self) -> tuple[float, float, float]:
-        d = self.spec.dump_site
-        return d.x, d.y, float(heights(self.spec.site.ground, d.x, d.y)) + d.release_height
+        """The dump area's centre at its release height above the initial ground."""
+        area = self.dump_area()
+        x, y = area.centre
+        return x, y, float(heights(self.spec.site.ground, x, y)) + area.release_height
+
+    def dump_area(self) -> DumpArea:
+        """The dump area, with the initial ground under it on the site's cell (:mod:`earthcut.model.dump_area`)."""
+        return dump_area(self.spec)
 
 
 # ----------------------------------------------------------------------------- geometry helpers
@@ -107,6 +115,24 @@ def roi_polygon(spec: Mission) -> np.ndarray:
         return np.array([centre + a * roi.depth / 2 * along + b * roi.width / 2 * across
                          for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     return np.array(roi.vertices, dtype=float)
+
+
+def dump_outline(spec: Mission) -> np.ndarray:
+    """The dump area's polygon (N, 2): its vertices, or the disc's (:meth:`DumpArea.disc`)."""
+    d = spec.dump_site
+    if d.is_disc:
+        return DumpArea.disc(d.x, d.y, d.disc_radius, d.release_height, d.pile_limit).outline
+    return np.array(d.vertices, dtype=float)
+
+
+def dump_area(spec: Mission) -> DumpArea:
+    """The mission's dump area; its floor is the initial ground over the area (and a cell around it)."""
+    d, cell = spec.dump_site, spec.site.cell
+    outline = dump_outline(spec)
+    (x0, y0), (x1, y1) = outline.min(axis=0) - cell, outline.max(axis=0) + cell
+    grid = GridSpec.covering((float(x0), float(x1)), (float(y0), float(y1)), cell)
+    floor = HeightMap(grid, rasterize(spec.site.ground, grid))
+    return DumpArea(outline, d.release_height, d.pile_limit, floor)
 
 
 def base_poses(spec: Mission) -> list[BasePose]:

@@ -25,7 +25,8 @@ def site_grid(mission: LoadedMission) -> GridSpec:
 
 
 def site_setup(mission: LoadedMission) -> SiteSetup:
-    """The ground the backend starts with, the start pose (first base location) and the dump point."""
+    """The ground the backend starts with, the start pose (first base location) and the dump point (the dump
+    area's centre at its release height)."""
     grid = site_grid(mission)
     return SiteSetup(grid=grid, initial_heights=rasterize(mission.spec.site.ground, grid), start=mission.base_poses()[0],
                      dump_site=mission.dump_point())
@@ -66,7 +67,7 @@ def seed_blackboard(mission: LoadedMission) -> None:
         keys.TARGET: spec.target,
         keys.TOLERANCES: spec.tolerances,
         keys.INSPECTION: spec.inspection,
-        keys.DUMP_SITE: mission.dump_point(),
+        keys.DUMP_SITE: mission.dump_area(),
         keys.WORK_SHARES: mission_shares(mission),
         keys.CALIBRATION: calibration_settings(mission),
     }

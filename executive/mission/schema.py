@@ -13,12 +13,17 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
 
+from earthcut.model.dump_area import PILE_CLEARANCE
 from earthcut.model.machine_file import MachineSpec
 from earthcut.model.terrain import TerrainSpec
 from earthcut.model.units import Degrees, degrees
 
 Point2 = tuple[float, float]
 Positive = Annotated[float, Field(gt=0)]
+
+#: radius of a dump area a mission does not size [m]: a 1.27 m^3 bucket's load piles about 1.1 m wide at
+#: the angle of repose, so this holds two or three loads; size it for the mission's cut
+DEFAULT_DUMP_RADIUS = 1.5
 
 
 class _Strict(BaseModel):
@@ -123,12 +128,58 @@ class BaseLocation(_Strict):
 
 
 class DumpSite(_Strict):
-    """Where the bucket is emptied."""
+    """Where the bucket is emptied: an area of the site that the spoil pile fills, load by load — a disc
+    (``x``, ``y``, ``radius``) or a polygon (``vertices``)."""
 
-    x: float = Field(description="[m]")
-    y: float = Field(description="[m]")
-    release_height: float = Field(1.5, gt=0, le=8, description="height of the cutting edge above the ground when "
-                                                               "dumping [m]")
+    x: float | None = Field(None, description="centre of a round dump area [m]")
+    y: float | None = Field(None, description="centre of a round dump area [m]")
+    radius: float | None = Field(None, gt=0, le=50, description="radius of a round dump area [m]; default "
+                                                                f"{DEFAULT_DUMP_RADIUS:g} m")
+    vertices: list[Point2] | None = Field(None, min_length=3, description="corners of a polygonal dump area, in "
+                                                                          "order (either way round) [m]; instead of "
+                                                                          "x, y and radius")
+    release_height: float = Field(1.5, gt=0, le=8, description="height of the cutting edge above the original ground "
+                                                               "when dumping [m] (higher where the pile, as the map "
+                                                               "sees it, would come within the clearance)")
+    max_pile_height: float | None = Field(None, gt=0, description="highest the pile may rise above the original "
+                                                                  "ground [m]; default: release_height less "
+                                                                  f"{PILE_CLEARANCE:g} m; below release_height")
+
+    @field_validator("max_pile_height")
+    @classmethod
+    def _below_release(cls, value: float | None, info: ValidationInfo) -> float | None:
+        release = info.data.get("release_height")
+        if release is None:
+            return value
+        if value is None and release - PILE_CLEARANCE <= 0.0:
+            raise ValueError(f"release_height {release:g} m leaves no room for a pile {PILE_CLEARANCE:g} m below it; "
+                             f"give max_pile_height")
+        if value is not None and value >= release:
+            raise ValueError(f"must be below the release height ({release:g} m), got {value:g} m")
+        return value
+
+    @model_validator(mode="after")
+    def _disc_or_polygon(self) -> "DumpSite":
+        disc = (self.x, self.y, self.radius)
+        if self.vertices is not None and any(v is not None for v in disc):
+            raise ValueError("give either x, y (and radius) for a round dump area or vertices for a polygon, not both")
+        if self.vertices is None and (self.x is None or self.y is None):
+            raise ValueError("give x and y (the centre of a round dump area, with radius) or vertices (a polygon)")
+        return self
+
+    @property
+    def is_disc(self) -> bool:
+        return self.vertices is None
+
+    @property
+    def disc_radius(self) -> float:
+        """``radius``, or its default."""
+        return self.radius if self.radius is not None else DEFAULT_DUMP_RADIUS
+
+    @property
+    def pile_limit(self) -> float:
+        """``max_pile_height``, or its default."""
+        return self.max_pile_height if self.max_pile_height is not None else self.release_height - PILE_CLEARANCE
 
 
 class InspectionSettings(_Strict):

@@ -9,7 +9,8 @@ digging and tip grading and to decide whether the tolerance is met.
 
 An implementation provides :meth:`update`, :meth:`estimate` and :meth:`reset`; the queries here
 are written once on top of :meth:`estimate` (a :class:`HeightMap`), so every
-estimator answers them the same way.
+estimator answers them the same way. After a crawler move, :meth:`relocalise` says how far
+odometry is off (:mod:`.relocalisation`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Sequence
 from pathlib import Path
-from typing import ClassVar, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +31,9 @@ from earthcut.plugins.base import Plugin
 from . import queries
 from .queries import Target
 from .results import ErrorStats, Profile, UpdateStats
+
+if TYPE_CHECKING:  # importing KISS-ICP takes a quarter of a second: only when relocalising
+    from .relocalisation import Relocalisation
 
 FloatArray = NDArray[np.float64]
 
@@ -62,6 +66,24 @@ class MappingPlugin(Plugin, abc.ABC):
         Returns the number of map cells it updated. An estimator that cannot take one says so.
         """
         raise NotImplementedError(f"the {self.name or type(self).__name__} mapping plugin cannot fuse height maps")
+
+    def relocalise(self, before: Sequence[LidarScan], after: Sequence[LidarScan]) -> Relocalisation:
+        """How far odometry is off after a crawler move: the correction to compose on top of the prior.
+
+        ``before``: the cabin LiDAR's scans just before the move (posed correctly); ``after``:
+        those after it (posed from odometry with the prior applied). Registers them with
+        :func:`.relocalisation.relocalise`, the machine's body boxes rejecting its self-hits and
+        this map's estimate an extra target, with the config's ``relocalisation`` section if it
+        has one. Call it before the after-scans go into :meth:`update`: scans posed from
+        drifted odometry would smear the map.
+        """
+        from .config import RelocalisationConfig
+        from .relocalisation import relocalise
+
+        config = getattr(self.config, "relocalisation", None)
+        if not isinstance(config, RelocalisationConfig):
+            config = RelocalisationConfig()
+        return relocalise(before, after, self.machine, self.estimate(), config)
 
     # ---------------------------------------------------------------- queries on the estimate
 

@@ -3,7 +3,8 @@
 Symbols are those of the paper's section V: ``Q_w`` (random walk), ``Q_u`` (bucket
 sweep), ``C`` and ``v`` of the measurement model ``y ~ N(x, (1 + C d^2) v)``.
 The robustness settings (air band, gate, change detection, freeze) and the slope
-correction are explained in docs/mapping.md.
+correction are explained in docs/mapping.md, and so is relocalisation after a move
+(:class:`RelocalisationConfig`, the nested ``relocalisation:`` section).
 """
 
 from __future__ import annotations
@@ -15,6 +16,63 @@ from pydantic import Field, model_validator
 from earthcut.plugins.base import PluginConfig
 
 Link = Literal["base", "cabin", "boom", "stick", "bucket"]
+
+
+class RelocalisationConfig(PluginConfig):
+    """Scan registration after a crawler move (:mod:`.relocalisation`): point selection, the two fitting stages,
+    and the checks that make it keep odometry instead of a wrong fit."""
+
+    # -- points
+    min_range: float = Field(1.0, ge=0, description="points nearer their sensor are dropped [m]")
+    max_range: float = Field(25.0, gt=0, description="points farther from their sensor are dropped [m] (far ground "
+                                                     "is sparse and grazing)")
+    body_margin: float = Field(0.15, ge=0, description="body boxes are grown by this before rejecting points [m]")
+    swing_sigmas: float = Field(3.0, ge=0, description="the crawler's boxes are turned through this many sigma of "
+                                                       "the swing encoder's error before rejecting points; 0: off")
+    map_max_std: float = Field(0.05, gt=0, description="map cells with a larger 1-sigma are not used as target [m]")
+    min_points: int = Field(1000, ge=10, description="fewer ground points before, after or on the target surface: "
+                                                     "keep odometry")
+
+    # -- coarse stage: KISS-ICP point-to-point
+    voxel: float = Field(0.75, gt=0, le=5, description="KISS-ICP voxel map's voxel [m]")
+    max_points_per_voxel: int = Field(20, ge=1, description="KISS-ICP voxel map: points kept per voxel")
+    source_voxel: float = Field(0.4, gt=0, description="the after-points are downsampled to this for KISS-ICP [m]")
+    max_correspondence: float = Field(1.5, gt=0, description="KISS-ICP's max correspondence distance [m]; about the "
+                                                             "largest odometry error expected")
+    kernel: float = Field(0.5, gt=0, description="KISS-ICP's Geman-McClure kernel scale [m]")
+    kiss_iterations: int = Field(30, ge=0, description="KISS-ICP iterations at most (each projected onto x, y, z, "
+                                                       "yaw); 0: skip the coarse stage")
+
+    # -- fine stage: point-to-surface Gauss-Newton
+    surface_cell: float = Field(0.25, gt=0, le=2, description="cell of the 2.5D target surface the before-points "
+                                                              "(and map cells) are rasterised on [m]")
+    fine_voxel: float = Field(0.05, gt=0, description="the after-points are downsampled to this for the fine stage [m]")
+    fine_iterations: int = Field(30, ge=1, description="Gauss-Newton iterations at most")
+    fine_kernel: float = Field(0.1, gt=0, description="Geman-McClure kernel scale of the normal distances [m]")
+    fine_max_distance: float = Field(0.5, gt=0, description="points farther than this from the surface are "
+                                                            "left out of a step [m]")
+    convergence: float = Field(1e-3, gt=0, description="a step smaller than this (m, and m at the lever arm for "
+                                                       "yaw) ends a stage")
+
+    # -- checks
+    inlier_distance: float = Field(0.1, gt=0, description="a point this close to the surface is an inlier [m]")
+    min_observability: float = Field(
+        2e-3, ge=0, description="smallest eigenvalue of the per-point normalised point-to-surface information of "
+                                "x, y and yaw (lever arm 1) below which the geometry cannot tell them: keep odometry")
+    max_rms: float = Field(0.035, gt=0, description="inlier rms normal distance above which the fit is refused [m]")
+    min_inlier_share: float = Field(0.9, gt=0, le=1, description="share of the after-points on the surface that must "
+                                                                 "be inliers")
+    max_translation: float = Field(1.0, gt=0, description="a correction moving the crawler farther is implausible [m]")
+    max_yaw_deg: float = Field(10.0, gt=0, le=180, description="a correction turning it more is implausible [deg]")
+    threads: int = Field(1, ge=0, description="KISS-ICP threads (0: all cores)")
+
+    @model_validator(mode="after")
+    def _limits(self) -> "RelocalisationConfig":
+        if not self.min_range < self.max_range:
+            raise ValueError("min_range must be below max_range")
+        if self.inlier_distance > self.fine_max_distance:
+            raise ValueError("inlier_distance must not exceed fine_max_distance")
+        return self
 
 
 class KalmanGridConfig(PluginConfig):
@@ -73,6 +131,10 @@ class KalmanGridConfig(PluginConfig):
     freeze_links: tuple[Link, ...] = Field(
         ("bucket",), description="no changes are accepted under these links' boxes (falling dirt, dust at the bucket)")
     freeze_margin: float = Field(0.3, ge=0, description="grows the frozen footprint of those boxes [m]")
+
+    # -- after a crawler move
+    relocalisation: RelocalisationConfig = Field(
+        default_factory=RelocalisationConfig, description="scan registration after a crawler move (relocalise())")
 
     @model_validator(mode="after")
     def _ranges(self) -> "KalmanGridConfig":

@@ -16,6 +16,7 @@ from typing import ClassVar, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from earthcut.model.dump_area import DumpArea
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import HeightMap
 from earthcut.model.terrain import TerrainSpec
@@ -36,12 +37,14 @@ class PlanningPlugin(Plugin, abc.ABC):
 
     @abc.abstractmethod
     def plan_cycle(self, current: HeightMap, target: TargetLike, base: BasePose, swing: float,
-                   start_q: ArrayLike, dump_site: Sequence[float],
+                   start_q: ArrayLike, dump_site: DumpArea | Sequence[float],
                    previous: ProfileKind | None = None, *, kind: ProfileKind | None = None,
                    region: Region | None = None) -> CyclePlan:
         """Plan one dig cycle in the excavation plane at ``swing`` from configuration ``start_q``.
 
-        ``dump_site`` is a site point ``(x, y)`` or ``(x, y, z)``; ``previous`` is the profile
+        ``dump_site`` is the dump area (the plugin chooses where in it the load lands, says where in
+        ``plan.landing``, and answers ``DUMP_AREA_FULL`` when no place takes it), or a site point
+        ``(x, y)`` or ``(x, y, z)`` every load is dumped at; ``previous`` is the profile
         of the last cycle in this plane (for the tip-grading hysteresis). ``kind`` is the profile
         the caller decided on (None: the plugin selects it); if it cannot be planned the outcome
         says so, and ``plan.kind`` is always what was actually planned. ``region(x, y) -> bool``

@@ -107,7 +107,18 @@ class PlannerConfig(PluginConfig):
     swing_pad: int = Field(8, ge=0, description="swing lattice steps searched beyond the start-goal range")
     lift_clearance: float = Field(0.5, ge=0.0, description="bucket clearance over the ground swept while "
                                                            "conveying [m]")
-    dump_clearance: float = Field(0.8, ge=0.0, description="bucket clearance over the dump site [m]")
+    dump_clearance: float = Field(0.8, ge=0.0, description="bucket clearance over the dump site [m] (a dump site "
+                                                           "given as a point; an area has its own release height)")
+
+    # ------------------------------------------------------------------ dump area (where each load lands)
+    dump_repose: degrees(gt=5, lt=60) = Field(36.0, description="angle of repose of dumped soil, for the pile a load "
+                                                                "makes (loam 36 deg) [deg]")
+    dump_spacing: float = Field(0.25, gt=0.02, le=1.0, description="spacing of the landing points tried in the "
+                                                                   "dump area [m]")
+    dump_cell: float = Field(0.2, gt=0.02, le=0.5, description="grid the piles are modelled on [m]")
+    dump_tries: int = Field(6, ge=1, description="best landing points tried for a carry and dump pose")
+    dump_offsets: tuple[float, ...] = Field((0.0, -0.25, 0.25), description="radial offsets from a chosen landing "
+                                                                           "point a carry pose may take [m]")
     shortcut: bool = Field(True, description="replace runs of lattice steps by straight segments where free")
     footprint_margin: float = Field(0.3, ge=0.0, le=2.0, description="around the crawler's footprint, where the "
                                                                      "collision field takes the ground as the "

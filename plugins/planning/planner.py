@@ -19,6 +19,10 @@ location's share of the ROI; outside it the ground counts as done). The collisio
 takes the ground under the crawler (plus ``footprint_margin``) as the ground the machine
 stands on, so that map cells of the machine itself never block its own plans.
 
+The dump site is a :class:`~earthcut.model.dump_area.DumpArea` (or, for callers that have one,
+a point): the load goes to the lowest place of the area that takes it (:mod:`.dump_area`),
+released above the pile as the map sees it; a full area is ``DUMP_AREA_FULL``.
+
 Failures come back as an :class:`~.results.Outcome` with a sentence, never as an
 exception, so the behaviour tree can move the base, stop digging or report.
 """
@@ -31,6 +35,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from earthcut.model.dump_area import DumpArea, can_dump_over
 from earthcut.model.frames import BasePose, wrap_angle
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.machine import Machine
@@ -42,10 +47,11 @@ from .astar import AStarResult, LatticeAStar
 from .base import PlanningPlugin, TargetLike
 from .collision import CollisionField, clear_footprint, filled_heights
 from .config import PlannerConfig
+from .dump_area import full_message, landings, release_height
 from .excavation_plane import ExcavationPlane, Region, height_function, known_heights, sample_plane, target_plane
 from .normal_digging import ProfileAttempt, attack_poses, make_search, plan_normal_digging
 from .profile_selection import fallback_attacks, lowered, select_profile, work_mask
-from .results import PHASES, CyclePlan, DiggingProfile, Outcome, PhasePath, ProfileKind, Selection
+from .results import PHASES, CyclePlan, DiggingProfile, DumpLanding, Outcome, PhasePath, ProfileKind, Selection
 from .swept_volume import apply_cut
 from .time_allocation import PumpLimits, acceleration_limits, allocate, with_ramps
 from .tip_grading import UNREACHABLE_REST, plan_tip_grading
@@ -186,14 +192,16 @@ class ExcavationPlanner(PlanningPlugin):
     # ------------------------------------------------------------------ one dig cycle
 
     def plan_cycle(self, current: HeightMap, target: TargetLike, base: BasePose, swing: float,
-                   start_q: ArrayLike, dump_site: Sequence[float],
+                   start_q: ArrayLike, dump_site: DumpArea | Sequence[float],
                    previous: ProfileKind | None = None, *, kind: ProfileKind | None = None,
                    region: Region | None = None) -> CyclePlan:
         """Five phase trajectories of one dig cycle, or the outcome that says why not.
 
-        ``kind`` forces the profile (None: the planner selects it); ``region`` says where the cycle may
-        remove soil, ``region(x, y) -> bool`` on site arrays (None: everywhere). ``plan.kind`` is the
-        profile actually planned (normal digging that finds no cut near the machine grades instead).
+        ``dump_site``: the dump area (the load's landing point is chosen in it, ``plan.landing``), or a
+        site point ``(x, y)`` / ``(x, y, z)`` every load is dumped at. ``kind`` forces the profile (None: the
+        planner selects it); ``region`` says where the cycle may remove soil, ``region(x, y) -> bool`` on site
+        arrays (None: everywhere). ``plan.kind`` is the profile actually planned (normal digging that finds no
+        cut near the machine grades instead).
         """
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -223,7 +231,7 @@ class ExcavationPlanner(PlanningPlugin):
         if isinstance(plan, CyclePlan):
             return CyclePlan(plan.outcome, plan.message, kind=profile.kind, selection=selection, profile=profile,
                              paths=plan.paths, timings_ms=timings, plane=plane)
-        paths = plan
+        paths, landing = plan
         knots = [paths[0].q, profile.q, paths[1].q, paths[2].q, paths[3].q]
         phases = tuple(self.allocate(q, i, f"phase {i + 1}: {name}") for i, (name, q) in enumerate(zip(PHASES, knots)))
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
@@ -232,7 +240,7 @@ class ExcavationPlanner(PlanningPlugin):
             note += f"; {attempt.reason}"
         return CyclePlan(Outcome.OK, f"{selection.message}; expected {profile.volume:.2f} m^3{note}",
                          kind=profile.kind, selection=selection, profile=profile, phases=phases, paths=tuple(paths),
-                         expected_volume=profile.volume, timings_ms=timings, plane=plane)
+                         expected_volume=profile.volume, timings_ms=timings, plane=plane, landing=landing)
 
     def allocate(self, q: ArrayLike, phase: int, label: str = "") -> Trajectory:
         """Time allocation of phase ``phase`` (0-4) through knots ``q``: reference velocities, ``pump_margin``
@@ -247,9 +255,9 @@ class ExcavationPlanner(PlanningPlugin):
         return with_ramps(trajectory, self.acceleration, add_knots=PHASES[phase] != "cut")
 
     def plan_phases(self, current: HeightMap, known: FloatArray, plane: ExcavationPlane, profile: DiggingProfile,
-                    base: BasePose, start_q: FloatArray, dump_site: Sequence[float],
-                    timings: dict[str, float]) -> list[PhasePath] | CyclePlan:
-        """A* for phases 1, 3, 4, 5 around a planned cut."""
+                    base: BasePose, start_q: FloatArray, dump_site: DumpArea | Sequence[float],
+                    timings: dict[str, float]) -> tuple[list[PhasePath], DumpLanding | None] | CyclePlan:
+        """A* for phases 1, 3, 4, 5 around a planned cut (and, for a dump area, where the load lands)."""
         c = self.config
         filled = filled_heights(HeightMap(current.grid, known), c.unknown_margin)
         if filled is None:
@@ -291,12 +299,21 @@ class ExcavationPlanner(PlanningPlugin):
         q = np.concatenate([legs[0].q] + [leg.q[1:] for leg in legs[1:]])
         paths.append(PhasePath("approach", q, sum(leg.expansions for leg in legs), sum(leg.flow for leg in legs)))
         after = before.with_heights(cut)  # the columns the cut does not reach are the same as before
-        goals = dump_poses(self.arm, after, base, dump_site, c.dump_clearance, c.clearance,
-                           fill=profile.volume * c.swell / self.machine.bucket_capacity)
-        if goals is None:
-            return CyclePlan(Outcome.DUMP_UNREACHABLE, f"no carry and dump pose over the dump site "
-                                                       f"{tuple(round(float(v), 2) for v in dump_site)}",
-                             paths=tuple(paths))
+        fill = profile.volume * c.swell / self.machine.bucket_capacity
+        landing: DumpLanding | None = None
+        if isinstance(dump_site, DumpArea):
+            t = time.perf_counter()
+            found = self.dump_goals(after, base, dump_site, profile.volume, fill)
+            timings["dump_area_ms"] = (time.perf_counter() - t) * 1e3
+            if isinstance(found, CyclePlan):
+                return CyclePlan(found.outcome, found.message, paths=tuple(paths))
+            goals, landing = found
+        else:
+            goals = dump_poses(self.arm, after, base, dump_site, c.dump_clearance, c.clearance, fill=fill)
+            if goals is None:
+                return CyclePlan(Outcome.DUMP_UNREACHABLE, f"no carry and dump pose over the dump site "
+                                                           f"{tuple(round(float(v), 2) for v in dump_site)}",
+                                 paths=tuple(paths))
         carry, dump = goals
         lifted = lift_pose(self.arm, after, profile.q[-1], float(carry[0]), c.lift_clearance, c.clearance,
                            carry=carry, spill_margin=c.spill_margin, step=np.asarray(c.astar_step))
@@ -312,4 +329,32 @@ class ExcavationPlanner(PlanningPlugin):
         last = run("dump", carry, dump, at_dump, spill=False, anchor="start")
         if isinstance(last, CyclePlan):
             return last
-        return paths
+        return paths, landing
+
+    def dump_goals(self, field: CollisionField, base: BasePose, area: DumpArea, volume: float,
+                   fill: float) -> tuple[tuple[FloatArray, FloatArray], DumpLanding] | CyclePlan:
+        """Carry and dump poses over the best place of the dump area that takes a load of ``volume`` (bank m^3)
+        on the map ``field`` holds (:mod:`.dump_area`), trying the ``dump_tries`` best for a pose."""
+        c = self.config
+        load = min(volume, self.machine.bucket_capacity / c.swell)  # the rest is pushed ahead of the edge
+        found = landings(area, field.grid, field.heights, base, load, float(np.tan(c.dump_repose)), self.arm.width,
+                         self.machine.spec.upper.tail_swing_radius, c.dump_spacing, c.dump_cell)
+        if not len(found):
+            return CyclePlan(Outcome.DUMP_AREA_FULL, full_message(area, found, load))
+        # where the bucket can be held over the place at the release height (the carry poses' reach)
+        x, y = found.points[:, 0], found.points[:, 1]
+        edge = np.maximum(area.floor_at(x, y) + area.release_height, found.pile_top + area.clearance)
+        reachable = can_dump_over(self.machine.kinematics, np.hypot(x - base.x, y - base.y), edge - base.z)
+        if not reachable.any():
+            return CyclePlan(Outcome.DUMP_UNREACHABLE, f"none of the {len(found)} places of the dump area that take "
+                                                       f"the load is within reach of this base location")
+        places = np.flatnonzero(reachable)[: c.dump_tries]
+        for point, height, top in zip(found.points[places], found.pile_height[places], found.pile_top[places]):
+            edge = release_height(area, field.grid, field.heights, point, float(top))
+            goals = dump_poses(self.arm, field, base, point, c.dump_clearance, c.clearance, fill=fill, edge_z=edge,
+                               offsets=c.dump_offsets)
+            if goals is not None:
+                return goals, DumpLanding(float(point[0]), float(point[1]), edge, float(height), load)
+        return CyclePlan(Outcome.DUMP_UNREACHABLE, f"no carry and dump pose over the {len(places)} lowest places of "
+                                                   f"the dump area round ({area.centre[0]:.2f}, "
+                                                   f"{area.centre[1]:.2f}) that take the load ({len(found)} do)")

@@ -29,6 +29,7 @@ class Outcome(enum.IntEnum):
     MAP_UNKNOWN = 5  #: too much of the worked part of the plane was never observed
     DUMP_UNREACHABLE = 6  #: no carry or dump pose over the dump site
     INVALID_START = 7  #: the start configuration is outside the strokes
+    DUMP_AREA_FULL = 8  #: no place in the dump area takes the load within the pile's height and the area
 
 
 class ProfileKind(str, enum.Enum):
@@ -85,6 +86,17 @@ class PhasePath:
 
 
 @dataclass(frozen=True)
+class DumpLanding:
+    """Where a cycle's load is planned to land in the dump area, and the pile it expects there."""
+
+    x: float  #: landing point [m, site frame]
+    y: float
+    release_z: float  #: the opened bucket's cutting edge, hanging straight down [m, site z]
+    pile_height: float  #: predicted top of the pile there after the load, above the original ground [m]
+    volume: float  #: the load it was chosen for [m^3 bank]
+
+
+@dataclass(frozen=True)
 class CyclePlan:
     """One dig cycle: five time-allocated phase trajectories, or an outcome saying why not."""
 
@@ -98,6 +110,7 @@ class CyclePlan:
     expected_volume: float = 0.0
     timings_ms: dict[str, float] = field(default_factory=dict)
     plane: object | None = None  #: the :class:`ExcavationPlane` the cut was planned in
+    landing: DumpLanding | None = None  #: where the load goes, when the dump site is an area
 
     @property
     def ok(self) -> bool:

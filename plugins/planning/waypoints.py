@@ -32,6 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from earthcut.model.dump_area import CARRY_ANGLES  # bucket angles tried for carrying, opening straight up first
 from earthcut.model.frames import BasePose, wrap_angle
 
 from .arm import ArmModel
@@ -39,10 +40,10 @@ from .collision import CollisionField, sample_clamped
 
 FloatArray = NDArray[np.float64]
 
-#: Bucket angles tried for carrying, opening straight up first [rad].
-CARRY_ANGLES = np.radians([-180.0, -170.0, -190.0, -160.0, -200.0])
 #: How far inside the spill angle the lift and carry poses hold the bucket [rad].
 HOLD_MARGIN = np.radians(5.0)
+#: Radial offsets of the landing point from the dump site that carry poses are tried at, in order [m].
+LANDING_OFFSETS = (0.0, -0.25, 0.25, -0.5, 0.5, -1.0, 1.0, -1.5, -2.0)
 #: Tilt of the opening from straight up at which an opening bucket holds nothing any more (its
 #: opening turned 45 deg past horizontal) [rad].
 EMPTY_TILT = np.radians(135.0)
@@ -160,33 +161,36 @@ def _straight_free(arm: ArmModel, field: CollisionField, a: FloatArray, b: Float
 
 
 def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: Sequence[float], clearance: float,
-               margin: float, fill: float = 1.0) -> tuple[FloatArray, FloatArray] | None:
+               margin: float, fill: float = 1.0, *, edge_z: float | None = None,
+               offsets: Sequence[float] = LANDING_OFFSETS) -> tuple[FloatArray, FloatArray] | None:
     """Phase-4 goal (carry over the dump site) and phase-5 goal (bucket opened), or None.
 
-    The ground at the dump site is ``field``'s (unless ``dump_site`` gives its height). Candidates put
-    the point where a load of ``fill`` (share of the capacity) lands (:func:`release_offset` from the bucket
-    pin) at the site's radius
-    first, then up to 0.5 m, 1 m, ... off it.
+    The bucket hanging open, edge straight down, has its edge at ``edge_z`` (site z), or — without it —
+    ``clearance`` (+ 0.1 m) above the ground at the dump site: ``field``'s highest within a metre of it,
+    unless ``dump_site`` gives its height as a third value. Candidates put the point where a load of ``fill``
+    (share of the capacity) lands (:func:`release_offset` from the bucket pin) at the site's radius
+    first, then ``offsets`` off it (radially, in that order).
     """
     dx, dy = float(dump_site[0]) - base.x, float(dump_site[1]) - base.y
     swing = float(wrap_angle(np.arctan2(dy, dx) - base.yaw))
     reach = float(np.hypot(dx, dy))
-    if len(dump_site) > 2:
-        top = float(dump_site[2]) - base.z
+    if edge_z is not None:
+        edge = float(edge_z) - base.z
+    elif len(dump_site) > 2:
+        edge = float(dump_site[2]) - base.z + clearance + 0.1
     else:
         xs = float(dump_site[0]) + np.linspace(-1.0, 1.0, 9)
         ys = float(dump_site[1]) + np.linspace(-1.0, 1.0, 9)
         gx, gy = np.meshgrid(xs, ys)
-        top = float(sample_clamped(field.grid, field.heights, gx, gy).max()) - base.z
-    offsets = np.array([0.0, -0.25, 0.25, -0.5, 0.5, -1.0, 1.0, -1.5, -2.0])  # of the landing point from the site
+        edge = float(sample_clamped(field.grid, field.heights, gx, gy).max()) - base.z + clearance + 0.1
+    offsets = np.asarray(offsets, dtype=float)
     extras = np.array([0.0, 0.5, 1.0, 2.0])  # carry heights above the lowest
     # candidates (offset, extra, carry angle), in that order of priority
     oo, ee, pp = (a.ravel() for a in np.meshgrid(np.arange(len(offsets)), extras, CARRY_ANGLES, indexing="ij"))
     length = float(arm.lengths[2])
     rr = reach - release_offset(arm, fill) + offsets[oo] + length * np.cos(pp)  # the carried bucket's tip
     # high enough that the bucket, swinging open through edge-straight-down, still clears the site
-    hang = length + 0.1
-    zz = top + clearance + hang + length * np.sin(pp) + ee
+    zz = edge + length + length * np.sin(pp) + ee
     result = arm.machine.kinematics.ik(rr, zz, pp, swing)
     carry, rank = result.q[result.ok], oo[result.ok]
     if not len(carry):

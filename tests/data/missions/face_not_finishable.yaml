@@ -11,7 +11,7 @@ tolerances:
   final: 0.10
 base_locations:
   - {x: 0.0, y: 0.0}
-dump_site: {x: -3.0, y: -4.0, release_height: 1.5}
+dump_site: {x: -3.0, y: -4.0, radius: 1.0, release_height: 1.5}
 plugins:
   mapping: kalman_grid
   planning: dfs_astar

@@ -1,0 +1,20 @@
+name: broken
+machine: hx300
+site:
+  area: {x: [-6, 12], y: [-7, 7]}
+  cell: 0.1
+  ground: {kind: slope, angle: 10, toe: 5.0, height: 1.0}
+target: {kind: plane, height: 0.0}
+roi: {kind: rectangle, centre: [7.0, 0.0], depth: 2.0, width: 2.0}
+tolerances:
+  tip_grading_threshold: 0.30
+  final: 0.10
+base_locations:
+  - {x: 0.0, y: 0.0}
+dump_site: {vertices: [[-2.5, -2.5], [-4.5, -2.5], [-4.5, -5.0], [-2.5, -5.0]], release_height: 1.5}
+plugins:
+  mapping: kalman_grid
+  planning: dfs_astar
+  mpc: osqp
+backend: {kind: sim}
+# expect: dump_polygon_in_swing_envelope.yaml:14:23: dump_site.vertices: the dump area comes within 3.54 m of base_locations[0]'s swing axis (at (-2.50, -2.50)), into the machine's tail-swing envelope
