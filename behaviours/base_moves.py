@@ -63,7 +63,7 @@ class ArrivalRecord:
     drives: int
     pose: BasePose  # estimated (odometry corrected by relocalisation)
     odometry: BasePose
-    method: str  # "scan_registration", "odometry" or "none" (no move)
+    method: str  # "scan_registration", "partial_registration" (a direction kept from odometry) or "odometry"
     reason: str
     correction_m: float  # how far this relocalisation moved the pose estimate
     correction_deg: float  # ... and turned it

@@ -1,9 +1,9 @@
 """Live progress of a running mission: a status panel on a terminal, one plain line per cycle otherwise.
 
-Shows base location i of n, the cycle and its phase (or the inspection under way), the soil removed (the planner's
-expected volume of the completed cycles), the share of the ROI within tolerance on
-the map, machine time and the real-time factor; without a terminal, a line per finished
-cycle and inspection. Called by the runner after every tick;
+Shows base location i of n, the cycle and its phase (or the inspection under way), the planned removal (the
+planner's expected volume of the completed cycles: a machine knows no better until it weighs or maps the
+bucket), the share of the ROI within tolerance on the map, machine time and the real-time factor; without
+a terminal, a line per finished cycle and inspection, and one per arrival at a base location. Called by the runner after every tick;
 it only reads (the mission log, the map), never acts.
 """
 
@@ -81,7 +81,7 @@ class Progress:
         within = "-" if self._fraction is None else f"{self._fraction:.0%}"
         return (f"base {log.base_index + 1}/{log.base_count}  cycle {len(log.cycles)} "
                 f"({cycle.planned_kind or cycle.kind if cycle else '-'})  phase {phase}  "
-                f"removed {removed:.2f} m^3  ROI within tolerance {within}  "
+                f"planned removal {removed:.2f} m^3  ROI within tolerance {within}  "
                 f"t {elapsed:.0f} s  x{elapsed / wall:.1f} real time")
 
     def _lines(self, now: float) -> None:

@@ -28,4 +28,4 @@ def test_lines_name_the_cycle_then_the_inspection_and_what_it_found():
     last = stream.getvalue().splitlines()[-1]
     assert last.startswith("inspection 1 success: mean |error| 2.1 cm against the target, coverage 97%, "
                            "12 pairs, 2.4 s of compute | ")
-    assert "removed 0.80 m^3" in last and "ROI within tolerance 50%" in last
+    assert "planned removal 0.80 m^3" in last and "ROI within tolerance 50%" in last

@@ -128,8 +128,9 @@ def test_a_move_with_odometry_error_is_corrected(seed, error):
     # measured: 0.1-0.3 cm and 0.01 deg, rms 2.6 cm, 100 % inliers, ~12k points, ~70 ms
     assert distance < POSITION_TOL and heading < HEADING_TOL, (distance, math.degrees(heading))
     assert abs(result.correction.dz) < 0.02  # odometry's height was right
-    # the geometry is well observable here: y (from the 5 cm bumps alone) at ~5x the threshold
-    assert result.observability[0] > 3.0 * DEFAULT.min_observability
+    # the geometry is observable in every direction here: y (from the 5 cm bumps alone) at 0.010, ~1.5x the
+    # threshold (below it, y would be kept from odometry and the rest fitted: the smooth-bank test)
+    assert result.observability[0] > DEFAULT.min_observability
     assert result.rms_m < 0.035 and result.inlier_share > 0.95 and result.points > 5000
     assert result.iterations > 0 and result.time_s > 0.0
 
@@ -162,7 +163,7 @@ def test_the_plugin_relocalises_on_top_of_a_prior_against_its_map():
 # ------------------------------------------------------------------ 2: degenerate ground keeps odometry
 
 
-@pytest.mark.parametrize("ground", ["flat", "inclined_plane", "smooth_bank"])
+@pytest.mark.parametrize("ground", ["flat", "inclined_plane"])
 def test_featureless_ground_keeps_odometry_instead_of_a_wrong_fit(ground):
     before, after, odometry, truth = move(ground)
     result = relocalise(before, after, machine())
@@ -174,6 +175,20 @@ def test_featureless_ground_keeps_odometry_instead_of_a_wrong_fit(ground):
     assert result.observability[0] < DEFAULT.min_observability / 3.0
     assert (distance, heading) == pytest.approx(pose_error(odometry, truth))  # odometry, untouched
     assert fit_distance > 0.1  # what the fit would have made of it: 0.5-1 m off (sliding along y)
+
+
+def test_a_face_uniform_along_y_fixes_x_and_the_heading_and_keeps_y_from_odometry():
+    """The bank without its bumps: its face fixes x and the heading, nothing fixes y. The fit is confined to what
+    the ground observes (solution remapping): x and heading corrected, y left as odometry had it, and it says so."""
+    before, after, odometry, truth = move("smooth_bank")
+    result = relocalise(before, after, machine())
+    assert result.method == "partial_registration" and result.accepted
+    assert "sliding along site y kept from odometry" in result.reason, result.reason
+    estimate = result.correction.pose(odometry)
+    assert abs(estimate.x - truth.x) < 0.005 and abs(math.degrees(estimate.yaw - truth.yaw)) < 0.02
+    assert estimate.y - truth.y == pytest.approx(odometry.y - truth.y, abs=0.005)  # y: odometry's, untouched
+    full = relocalise(before, after, machine(), config=DEFAULT.model_copy(update={"min_observability": 0.0}))
+    assert abs(full.correction.pose(odometry).y - truth.y) > 0.05 or full.method == "odometry"  # a free y slides
 
 
 # ------------------------------------------------------------------ 3: self-hits
@@ -200,7 +215,7 @@ def test_without_body_rejection_the_machine_fools_the_degeneracy_check():
     # measured: observability 0.006-0.007 (0.010 on the smooth bank, as much as slope45's ground), the fit
     # 1.2-1.5 m off, back onto the machine where it stood before the move; only convergence or the 1 m bound
     # refuse it
-    assert fooled.observability[0] > DEFAULT.min_observability
+    assert fooled.observability[1] > DEFAULT.min_observability > kept.observability[1]
     assert errors(fooled, odometry, truth)[1][0] > 0.5
 
 

@@ -87,7 +87,21 @@ def test_forced_normal_digging_that_falls_back_to_grading_says_so(machine, plann
     plan = planner.plan_cycle(case.height_map(), case.target, case.base, case.swing, start_pose(machine, case.dump),
                               case.dump, kind=ProfileKind.NORMAL)
     assert plan.ok and plan.kind == ProfileKind.TIP_GRADING and plan.profile.kind == ProfileKind.TIP_GRADING
-    assert "tip grading instead" in plan.message or plan.selection.kind == ProfileKind.NORMAL
+    assert "tip grading instead" in plan.message
+
+
+@pytest.mark.parametrize("soil", [0.08, 0.10])
+def test_forced_normal_digging_that_finds_only_a_sliver_grades_instead(machine, soil):
+    """8-10 cm of soil over level ground: the one normal cut there is takes 0.04-0.12 m^3 (a cycle for a few
+    litres); a grading pass along the target takes a bucketful, so the plan grades and says why."""
+    case = flat_case(soil)
+    args = (case.height_map(), case.target, case.base, case.swing, start_pose(machine, case.dump), case.dump)
+    sliver = ExcavationPlanner(machine, PlannerConfig(sliver_volume=0.0)).plan_cycle(*args, kind=ProfileKind.NORMAL)
+    assert sliver.ok and sliver.kind == ProfileKind.NORMAL and sliver.expected_volume < 0.13
+    plan = ExcavationPlanner(machine, PlannerConfig()).plan_cycle(*args, kind=ProfileKind.NORMAL)
+    assert plan.ok and plan.kind == ProfileKind.TIP_GRADING, plan.message
+    assert plan.expected_volume > 3 * sliver.expected_volume and "tip grading" in plan.message
+    assert check_plan(machine, case, plan).ok
 
 
 @pytest.mark.parametrize("kind", [ProfileKind.NORMAL, ProfileKind.TIP_GRADING])

@@ -57,8 +57,9 @@ class RelocalisationConfig(PluginConfig):
     # -- checks
     inlier_distance: float = Field(0.1, gt=0, description="a point this close to the surface is an inlier [m]")
     min_observability: float = Field(
-        2e-3, ge=0, description="smallest eigenvalue of the per-point normalised point-to-surface information of "
-                                "x, y and yaw (lever arm 1) below which the geometry cannot tell them: keep odometry")
+        7e-3, ge=0, description="eigenvalue of the per-point normalised point-to-surface information of x, y and "
+                                "yaw (lever arm 1) below which the geometry cannot tell that direction: it is kept "
+                                "from odometry and the others fitted (all three below: odometry)")
     max_rms: float = Field(0.035, gt=0, description="inlier rms normal distance above which the fit is refused [m]")
     min_inlier_share: float = Field(0.9, gt=0, le=1, description="share of the after-points on the surface that must "
                                                                  "be inliers")

@@ -69,7 +69,7 @@ class Relocalisation:
     """The outcome of one relocalisation: the correction to compose on top of the prior and how it was found."""
 
     correction: BaseCorrection  # identity when odometry is kept
-    method: Literal["scan_registration", "odometry"]
+    method: Literal["scan_registration", "partial_registration", "odometry"]
     reason: str  # one line for the operator: what was done, or why odometry was kept
     rms_m: float  # inliers' rms normal distance to the target surface at the fit (NaN if no fit)
     points: int  # after-points on the target surface that the fit used
@@ -81,7 +81,7 @@ class Relocalisation:
 
     @property
     def accepted(self) -> bool:
-        return self.method == "scan_registration"
+        return self.method in ("scan_registration", "partial_registration")
 
 
 # ------------------------------------------------------------------ points
@@ -263,11 +263,15 @@ def _terms(surface: HeightMap, source: FloatArray, offsets: FloatArray, pivot: F
 
 
 def refine(surface: HeightMap, source: FloatArray, pivot: FloatArray, start: FloatArray,
-           config: RelocalisationConfig, lever: float) -> tuple[FloatArray, int, bool]:
+           config: RelocalisationConfig, lever: float, basis: FloatArray | None = None) -> tuple[FloatArray, int, bool]:
     """Robust Gauss-Newton on the normal distances of ``source`` (site points) to ``surface``, from ``start``.
 
     Returns ``(dx, dy, dz, yaw)`` about ``pivot``, the iterations run and whether it converged.
+    ``basis`` (4, m): the steps are confined to its columns' span (the directions the geometry
+    observes; the others keep ``start``'s value) — the normal equations solved in those
+    coordinates, not a full step projected afterwards.
     """
+    basis = np.eye(4) if basis is None else basis
     x = np.array(start, dtype=float)
     offsets = source[:, :2] - pivot[:2]
     k2 = config.fine_kernel**2
@@ -276,10 +280,11 @@ def refine(surface: HeightMap, source: FloatArray, pivot: FloatArray, start: Flo
         if terms.residual.size < 4:
             return x, iteration, False
         weight = (k2 / (k2 + terms.residual**2)) ** 2  # Geman-McClure
-        weighted = terms.jacobian * weight[:, None]
-        normal = weighted.T @ terms.jacobian
-        normal[np.diag_indices(4)] += 1e-9 * np.trace(normal)
-        step = -np.linalg.solve(normal, weighted.T @ terms.residual)
+        jacobian = terms.jacobian @ basis
+        weighted = jacobian * weight[:, None]
+        normal = weighted.T @ jacobian
+        normal[np.diag_indices(len(normal))] += 1e-9 * np.trace(normal)
+        step = basis @ -np.linalg.solve(normal, weighted.T @ terms.residual)
         x += step
         if np.linalg.norm(step[:3]) + lever * abs(step[3]) < config.convergence:
             return x, iteration, True
@@ -361,10 +366,27 @@ def relocalise(before: Sequence[LidarScan], after: Sequence[LidarScan], machine:
     if terms.total < cfg.min_points:
         return odometry(f"too few points after the move fall on the ground seen before it ({terms.total}; "
                         f"{cfg.min_points} needed)", **found)
-    if values[0] < cfg.min_observability:
+    weak = values < cfg.min_observability
+    partial = ""
+    if weak.all():
         return odometry(f"the ground seen is too smooth (flat or one plane) to fix the position: "
                         f"{_weakest(vectors[:, 0])} is not observable (information {values[0]:.2g} < "
                         f"{cfg.min_observability:.2g})", **found)
+    if weak.any():
+        # solution remapping: fit again with the steps confined to the directions the ground fixes; along the
+        # others (a face uniform along y) odometry stands — its error there moves nothing the map can see
+        basis = observable_basis(vectors[:, ~weak], lever)
+        start_x = basis @ np.linalg.lstsq(basis * _scale(lever)[:, None], coarse * _scale(lever), rcond=None)[0]
+        x, more, converged = refine(plane, fine, pivot, start_x, cfg, lever, basis)
+        iterations += more
+        candidate = correction_of(x, pivot)
+        terms = _terms(plane, fine, fine[:, :2] - pivot[:2], pivot, x, cfg.inlier_distance)
+        rms = float(np.sqrt(np.mean(terms.residual**2))) if terms.residual.size else math.nan
+        share = terms.residual.size / max(terms.total, 1)
+        shift, turn = math.hypot(x[0], x[1]), math.degrees(abs(x[3]))
+        found.update(rms_m=rms, points=terms.total, iterations=iterations, inlier_share=share, candidate=candidate)
+        kept = " and ".join(_weakest(vectors[:, i]) for i in np.flatnonzero(weak))
+        partial = f"; {kept} kept from odometry (not observable: information {values[0]:.2g})"
     if not converged:
         return odometry(f"the registration did not converge in {cfg.fine_iterations} iterations", **found)
     if not rms <= cfg.max_rms or share < cfg.min_inlier_share:  # NaN: no inliers
@@ -375,9 +397,24 @@ def relocalise(before: Sequence[LidarScan], after: Sequence[LidarScan], machine:
                         f"{cfg.max_translation:.2f} m, {cfg.max_yaw_deg:.1f} deg)", **found)
     reason = (f"scan registration moved the crawler {shift:.2f} m and turned it {math.degrees(x[3]):+.2f} deg from "
               f"odometry (rms {100 * rms:.1f} cm, {100 * share:.0f} % inliers, {terms.total} points, "
-              f"weakest direction {_weakest(vectors[:, 0])} at {values[0]:.2g})")
-    return Relocalisation(candidate, "scan_registration", reason, time_s=time.perf_counter() - start,
+              f"weakest direction {_weakest(vectors[:, 0])} at {values[0]:.2g}){partial}")
+    method = "partial_registration" if partial else "scan_registration"
+    return Relocalisation(candidate, method, reason, time_s=time.perf_counter() - start,
                           **found)  # type: ignore[arg-type]
+
+
+def _scale(lever: float) -> FloatArray:
+    """Per-parameter scale of (dx, dy, dz, yaw) in which the observability is measured (yaw as a shift at ``lever``)."""
+    return np.array([1.0, 1.0, 1.0, max(lever, 1e-6)])
+
+
+def observable_basis(vectors: FloatArray, lever: float) -> FloatArray:
+    """(4, m + 1) directions in (dx, dy, dz, yaw) for observable eigenvectors ``vectors`` (3, m) of
+    :func:`observability` (x, y, yaw at the lever arm), and z, which the ground always fixes."""
+    directions = np.zeros((4, vectors.shape[1] + 1))
+    directions[[0, 1, 3], :-1] = vectors / np.array([1.0, 1.0, max(lever, 1e-6)])[:, None]
+    directions[2, -1] = 1.0
+    return directions
 
 
 def _weakest(vector: FloatArray) -> str:

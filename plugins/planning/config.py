@@ -44,6 +44,9 @@ class PlannerConfig(PluginConfig):
                                                                         "capacity) a stretch of ground must hold "
                                                                         "to be dug normally; smaller ones are "
                                                                         "left to tip grading")
+    sliver_volume: float = Field(0.1, ge=0.0, le=1.0, description="a normal-digging cut removing less than this "
+                                                                  "(fraction of capacity) gives way to a tip-grading "
+                                                                  "pass that removes more")
 
     # ------------------------------------------------------------------ normal digging (DFS)
     dfs_step: tuple[float, float, float] = Field((0.01, 0.02, 0.025), description="lattice step of boom, stick "

@@ -134,6 +134,14 @@ class ExcavationPlanner(PlanningPlugin):
                 if fallback.profile is not None:
                     return ProfileAttempt(fallback.profile, f"normal digging found no cut ({attempt.reason}); "
                                                             f"tip grading instead")
+            elif attempt.profile.volume < self.config.sliver_volume * self.machine.bucket_capacity:
+                # a sliver (soil the cut cannot get under, beyond the share's edge): a cycle spent on a few
+                # litres; a grading pass along the target takes more of what is left
+                fallback = grading()
+                if fallback.profile is not None and fallback.profile.volume > attempt.profile.volume:
+                    return ProfileAttempt(fallback.profile, f"normal digging found only a "
+                                                            f"{attempt.profile.volume:.2f} m^3 cut; tip grading "
+                                                            f"({fallback.profile.volume:.2f} m^3) instead")
             return attempt
         return grading()
 
@@ -236,8 +244,8 @@ class ExcavationPlanner(PlanningPlugin):
         phases = tuple(self.allocate(q, i, f"phase {i + 1}: {name}") for i, (name, q) in enumerate(zip(PHASES, knots)))
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
         note = "" if profile.in_band else f" (volume {profile.volume:.2f} m^3 outside the band of the aim)"
-        if attempt.reason.startswith("attacked at"):
-            note += f"; {attempt.reason}"
+        if attempt.reason.startswith("attacked at") or profile.kind != selection.kind:
+            note += f"; {attempt.reason}"  # where the cut started instead, or why the profile changed
         return CyclePlan(Outcome.OK, f"{selection.message}; expected {profile.volume:.2f} m^3{note}",
                          kind=profile.kind, selection=selection, profile=profile, phases=phases, paths=tuple(paths),
                          expected_volume=profile.volume, timings_ms=timings, plane=plane, landing=landing)
