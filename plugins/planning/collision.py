@@ -92,6 +92,50 @@ def sample_clamped(grid: GridSpec, values: FloatArray, x: FloatArray, y: FloatAr
     return flat[i00] * sx * sy + flat[i00 + dx] * tx * sy + flat[i00 + dy] * sx * ty + flat[i00 + dy + dx] * tx * ty
 
 
+def _sample_clamped_into(grid: GridSpec, values: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
+    """:func:`sample_clamped` for the column builds: the same values bit for bit (the same operations in the
+    same order), computed in place in ``x`` and ``y`` (overwritten) on a grid of at least 2 x 2 cells.
+
+    There the corner offsets are always one cell (``dx = 1``, ``dy = nx``), so the four corners are gathered
+    from shifted views with one index array; with few temporaries this is several times faster on the
+    hundreds of thousands of points a search's columns sample.
+    """
+    ny, nx = grid.shape
+    if nx < 2 or ny < 2:
+        return sample_clamped(grid, values, x, y)
+    (x0, y0), cell = grid.origin, grid.cell
+    fx, fy = x, y
+    for f, origin, n in ((fx, x0, nx), (fy, y0, ny)):
+        f -= origin
+        f /= cell
+        f -= 0.5
+        np.maximum(f, 0.0, out=f)
+        np.minimum(f, n - 1.0, out=f)
+    ix = np.minimum(fx.astype(np.intp), nx - 2)
+    index = np.minimum(fy.astype(np.intp), ny - 2)
+    tx, ty = np.subtract(fx, ix, out=fx), np.subtract(fy, index, out=fy)
+    index *= nx
+    index += ix
+    sx, sy = 1 - tx, 1 - ty
+    flat = np.ravel(values)
+    out = np.take(flat, index)
+    out *= sx
+    out *= sy
+    corner = np.take(flat[1:], index)
+    corner *= tx
+    corner *= sy
+    out += corner
+    np.take(flat[nx:], index, out=corner)
+    corner *= sx
+    corner *= ty
+    out += corner
+    np.take(flat[nx + 1:], index, out=corner)
+    corner *= tx
+    corner *= ty
+    out += corner
+    return out
+
+
 class CollisionField:
     """Polar ground columns around one base pose, on a swing lattice ``swing0 + k dswing``."""
 
@@ -191,15 +235,17 @@ class CollisionField:
         """Columns and house clearances of all swing indices ``keys`` not built yet, in one vectorised pass.
 
         The same per-sample arithmetic as :meth:`column` and :meth:`house_clearance`, so the values are
-        identical; batching only saves the per-column numpy overhead (a search visits dozens of columns).
+        identical; batching (and sampling in place, :func:`_sample_clamped_into`) only saves numpy overhead
+        (a search visits dozens of columns).
         """
         cols = sorted({k for k in keys if k not in self._columns})
         if cols:
-            heading = (self.base.yaw + self.swing0 + np.array(cols, dtype=float) * self.dswing)[:, None, None]
+            heading = (self.base.yaw + self.swing0 + np.array(cols, dtype=float) * self.dswing)[None, :, None]
             out = np.empty((len(cols), len(PARTS), self.n_bins))
             for i, lateral in enumerate(self.lateral):
-                x, y = self._site(heading, self.radii[None, :, None], lateral[None, None, :])
-                h = sample_clamped(self.grid, self.heights, x, y).max(axis=2) - self.base.z
+                # lateral samples first: the maximum across the width is then one over contiguous slabs
+                x, y = self._site(heading, self.radii[None, None, :], lateral[:, None, None])
+                h = _sample_clamped_into(self.grid, self.heights, x, y).max(axis=0) - self.base.z
                 out[:, i] = np.maximum(np.maximum(h[:, 0:-1:2], h[:, 1::2]), h[:, 2::2])
             for k, col in zip(cols, out):
                 self._columns[k] = col
@@ -207,7 +253,7 @@ class CollisionField:
         if houses:
             heading = (self.base.yaw + self.swing0 + np.array(houses, dtype=float) * self.dswing)[:, None]
             x, y = self._site(heading, self.house_r[None, :], self.house_y[None, :])
-            ground = sample_clamped(self.grid, self.heights, x, y).max(axis=1) - self.base.z
+            ground = _sample_clamped_into(self.grid, self.heights, x, y).max(axis=1) - self.base.z
             for k, g in zip(houses, ground.tolist()):
                 self._house[k] = self.house_bottom - g
 
