@@ -18,7 +18,7 @@ for root in ROOTS:
 setup(
     packages=packages,
     package_dir=package_dir,
-    package_data={"earthcut.missions": ["*.yaml", "machines/*.yaml", "terrain/*"],
+    package_data={"earthcut.missions": ["*.yaml", "machines/*.yaml", "terrain/*", "landscapes/*.yaml"],
                   "earthcut.backends.can": ["*.dbc", "data/*.json"]},
     include_package_data=True,
 )

@@ -2,8 +2,8 @@
 
 A benchmark module defines ``run(quick: bool = False) -> dict[str, float]``
 returning ``{"<component>.<figure>": value}``; ``earthcut bench [NAME...]`` runs
-them (``NAME`` is the module name) and prints the figures, ``--json`` as one JSON
-object. Timings use :func:`timed`, which reports the median and 99th percentile of
+them (``NAME`` is the module name; with none, every module but those marked
+``ON_REQUEST``) and prints the figures, ``--json`` as one JSON object. Timings use :func:`timed`, which reports the median and 99th percentile of
 repeated runs — machines here are small and noisy, so compare ratios measured in
 one run rather than absolute numbers across runs.
 """
@@ -26,6 +26,13 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 def available() -> list[str]:
     """Names of the benchmark modules in this package."""
     return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+def by_default() -> list[str]:
+    """The modules ``earthcut bench`` runs when none is named: all but those that set ``ON_REQUEST = True``
+    (the mission sets, tens of minutes of simulation)."""
+    return [name for name in available()
+            if not getattr(importlib.import_module(f"{__name__}.{name}"), "ON_REQUEST", False)]
 
 
 def run(name: str, quick: bool = False) -> dict[str, float]:

@@ -274,7 +274,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return EXIT_INVALID
     figures: dict[str, float] = {}
-    for name in args.names or available:
+    for name in args.names or bench.by_default():
         results = bench.run(name, quick=args.quick)
         figures.update(results)
         if not args.json:

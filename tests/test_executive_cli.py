@@ -120,7 +120,8 @@ def test_urdf_of_a_broken_machine_file_is_located(capsys):
 def test_bench_prints_figures_and_json(capsys, monkeypatch):
     from earthcut import bench
 
-    monkeypatch.setattr(bench, "available", lambda: ["alpha", "beta"])
+    monkeypatch.setattr(bench, "available", lambda: ["alpha", "beta", "slow"])
+    monkeypatch.setattr(bench, "by_default", lambda: ["alpha", "beta"])  # "slow" runs only when named
     calls = []
     monkeypatch.setattr(bench, "run", lambda name, quick=False: calls.append((name, quick)) or {
         f"{name}.latency_ms": 1.5, f"{name}.rate_hz": 10.0})
@@ -131,7 +132,14 @@ def test_bench_prints_figures_and_json(capsys, monkeypatch):
     rc, out, _ = run_cli(capsys, "bench", "beta")
     assert rc == 0 and out.splitlines() == ["beta.latency_ms\t1.5", "beta.rate_hz\t10"]
     rc, _, err = run_cli(capsys, "bench", "gamma")
-    assert rc == 2 and "no benchmark 'gamma'; available: alpha, beta" in err
+    assert rc == 2 and "no benchmark 'gamma'; available: alpha, beta, slow" in err
+
+
+def test_the_mission_sets_run_only_when_named():
+    from earthcut import bench
+
+    assert "missions" in bench.available() and "missions" not in bench.by_default()
+    assert {"task", "planning", "mapping"} <= set(bench.by_default())
 
 
 # ----------------------------------------------------------------------------- run

@@ -235,8 +235,11 @@ class BackendChoice(BaseModel):
 class ExecutiveSettings(_Strict):
     tick_rate_hz: float = Field(10.0, gt=0, le=100, description="tree ticks per second of machine time [Hz]")
     max_duration_s: float = Field(4 * 3600.0, gt=0, description="stop the mission after this much machine time [s]")
-    max_dig_cycles: int = Field(80, ge=1, description="dig cycles per base location before giving up")
-    max_inspections: int = Field(3, ge=1, description="inspections (and re-digs) per base location before giving up")
+    max_dig_cycles: int = Field(80, ge=1, description="failed dig cycles in one round of digging at a base location "
+                                                      "before the round fails (each re-dig after a failed "
+                                                      "inspection, and the revisit, is a new round)")
+    max_inspections: int = Field(3, ge=1, description="inspections (and re-digs) per visit of a base location before "
+                                                      "giving up")
 
 
 class Calibration(_Strict):

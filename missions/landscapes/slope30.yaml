@@ -1,0 +1,48 @@
+# yaml-language-server: $schema=../../docs/schema/mission.schema.json
+#
+# Paper Fig. 9 (a), smooth slope: cut a bank back to a smooth 30 deg face, 1 m high, with a level floor
+# in front of it and a level bench behind it — the finished landscape of the paper's first inspection
+# scenario (a 30 deg face 1 m high, as in backends/sim/inspection_scene.py), made by digging.
+#
+# One base location; the bank stands at 40 deg (steeper than the target), its toe 0.4 m in front of the
+# target's and its crest 0.3 m above the bench: 0.3-0.6 m of soil over the ROI. Soil: loam (intact face 65 deg).
+name: slope30
+description: "Fig. 9 (a): 40 deg bank cut back to a smooth 30 deg face, 1 m high (loam)"
+
+machine: ../machines/hx300.yaml
+
+site:
+  area: {x: [-6, 12], y: [-9, 7]}
+  cell: 0.1
+  ground: {kind: slope, angle: 40, direction: 0, toe: 5.6, height: 1.3}
+
+target: {kind: slope, angle: 30, direction: 0, toe: 6.0, height: 1.0}
+
+roi: {kind: rectangle, centre: [6.75, 0.0], depth: 2.5, width: 2.0, heading: 0}
+
+tolerances:
+  tip_grading_threshold: 0.30
+  final: 0.10
+  fraction: 0.98
+  inspection: {max_mean_abs_error: 0.10, max_error_std: 0.08, min_coverage: 0.9}
+
+base_locations:
+  - {x: 0.0, y: 0.0}
+
+dump_site: {x: 2.5, y: -5.5, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
+
+inspection: {swing_range: 60, boom_angle: 30, stereo_pairs: 12}
+
+plugins:
+  mapping: kalman_grid
+  planning: dfs_astar
+  mpc: osqp
+  inspection: mvs_two_step
+
+backend: {kind: sim, soil: loam}
+
+executive:
+  tick_rate_hz: 10
+  max_duration_s: 900
+  max_dig_cycles: 25
+  max_inspections: 2
