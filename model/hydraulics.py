@@ -125,7 +125,8 @@ class HydraulicModel:
         achievable velocities and the scale factor applied (1 = no saturation).
         """
         u = np.asarray(u, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # np.where evaluates both branches: a zero or denormal demand divides to inf there, and is not taken
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             per_axis = np.where(np.abs(u) > self.velocity_max, self.velocity_max / np.abs(u), 1.0)
             scale = per_axis.min(axis=-1)
             flow = self.pump_flow(u * scale[..., None])
