@@ -96,6 +96,7 @@ class MissionLog:
         self.base_count = 1
         self.events: list[dict[str, Any]] = []  # base arrivals and other spans for the timeline
         self.arrivals: list[Any] = []  # base_moves.ArrivalRecord, one per arrival after a move
+        self.unfinished: dict[int, str] = {}  # base index -> why its work failed (base_outcome.py)
 
     # -- writers
     def begin_cycle(self, kind: str, start: float) -> CycleRecord:

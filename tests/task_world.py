@@ -172,14 +172,17 @@ class ScriptedPlanner(Plugin):
 
     family = "planning"
 
-    def __init__(self, machine, world: SoilLevel, backend: KinematicBackend):
+    def __init__(self, machine, world: SoilLevel, backend: KinematicBackend, fails_at=None):
         super().__init__(machine)
         self.world, self.backend = world, backend
         self.kinds: list[str] = []
+        self.fails_at = fails_at  # base pose -> True where no cycle can be planned
 
     def plan_cycle(self, current, target, base, swing, start_q, dump_site, previous=None, *, kind=None,
                    region=None) -> CyclePlan:
         self.kinds.append(kind.value)
+        if self.fails_at is not None and self.fails_at(base):
+            return CyclePlan(Outcome.NO_FEASIBLE_PROFILE, "scripted: no grading pass reaches from this base")
         if self.world.excess <= 1e-9:
             return CyclePlan(Outcome.NOTHING_TO_DIG, "nothing above the target")
         mid = self.machine.mid_stroke()
@@ -252,7 +255,8 @@ class ScriptedRun:
 
 
 def run_scripted(mission, world: SoilLevel, max_duration: float, *, mpc_fail_in: str | None = None,
-                 stroke_breach_at: float | None = None, inspection_bias: float = 0.0) -> ScriptedRun:
+                 stroke_breach_at: float | None = None, inspection_bias: float = 0.0,
+                 planner_fails_at=None) -> ScriptedRun:
     """The mission's own tree (as `earthcut run` builds it) ticked against the scripted world and plugins."""
     from earthcut.executive.mission.runtime import seed_blackboard
     from earthcut.executive.runner import RunSettings, run_tree
@@ -261,7 +265,7 @@ def run_scripted(mission, world: SoilLevel, max_duration: float, *, mpc_fail_in:
     py_trees.blackboard.Blackboard.clear()
     machine = mission.machine
     backend = KinematicBackend(machine, world, machine.mid_stroke(), stroke_breach_at)
-    planner = ScriptedPlanner(machine, world, backend)
+    planner = ScriptedPlanner(machine, world, backend, planner_fails_at)
     inspection = ScriptedInspection(machine, world, inspection_bias)
     plugins = {"mapping": ScriptedMapper(machine, world, GridSpec((-6.0, -7.0), 0.5, (28, 36))),
                "planning": planner, "mpc": TrackingMpc(machine, mpc_fail_in), "inspection": inspection}

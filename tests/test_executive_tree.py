@@ -220,8 +220,13 @@ def test_slope45_default_tree_is_the_whole_task(registry):
     revisit = next(n for n in built.root.iterate() if n.name == "RevisitBaseLocations")
     again = [n.name for n in revisit.iterate()]
     selector = next(n for n in revisit.iterate() if n.name == "RevisitIfNeeded")
-    assert selector.children[0].name == "WithinTolerance?"  # a share still within is passed over
+    assert [c.name for c in selector.children[0].children] == ["FinishedEarlier?", "WithinTolerance?"]
     assert "Inspect" in again and "DigUntilWithinTolerance" in again and "MoveBase" in again
+    # a base location whose work fails is recorded and passed over, in both rounds; the mission fails at the end
+    assert names.count("BaseLocationUnfinished") == 2
+    rounds = next(n for n in built.root.iterate() if n.name == "BaseLocations")
+    assert [c.name for c in rounds.children] == ["ForEachBaseLocation", "RevisitBaseLocations",
+                                                 "AllBaseLocationsFinished?"]
 
 
 @pytest.mark.parametrize("remove", ["settings", "plugin"])

@@ -73,11 +73,14 @@ def test_soil_the_map_missed_is_found_by_the_inspection_and_dug(mission):
 def test_an_inspection_that_keeps_failing_ends_the_mission_after_max_inspections(mission):
     # the map says within tolerance and fusing the inspection does not change that (the map sees the
     # soil as it is), but the inspection keeps reporting 15 cm more: every inspection fails at once
-    # after the map check passes, and the Retry gives up after the mission's max_inspections (3)
+    # after the map check passes, and the Retry gives up after the mission's max_inspections (3); the revisit
+    # round tries the base location once more (3 again), then the mission fails saying why
     world = SoilLevel(excess=0.05)
     outcome, log, _, _ = run(mission, world, max_duration=900.0, inspection_bias=0.15)
     assert outcome.status == "failure"
-    assert len(log.inspections) == 3 and not any(r.passed for r in log.inspections)
+    assert len(log.inspections) == 6 and not any(r.passed for r in log.inspections)
+    assert "base location 1 unfinished" in outcome.stopped_at["feedback"]
+    assert "InspectionPassed?" in outcome.stopped_at["feedback"]
 
 
 def test_too_few_pairs_fails_the_inspection_with_its_code(mission, monkeypatch):
@@ -85,6 +88,7 @@ def test_too_few_pairs_fails_the_inspection_with_its_code(mission, monkeypatch):
     outcome, log, _, _ = run(mission, SoilLevel(excess=0.0), max_duration=300.0)
     assert outcome.status == "failure"
     assert log.inspections[0].code == 740 and log.inspections[0].status == "failure"
+    assert "740" in outcome.stopped_at["feedback"]
 
 
 def test_an_empty_share_has_nothing_to_inspect_and_passes(mission, monkeypatch):

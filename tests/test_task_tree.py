@@ -81,10 +81,8 @@ def test_the_guard_stops_the_machine_mid_phase(mission):
     assert failed_guard and "710" in failed_guard[0].feedback
 
 
-def test_a_share_that_falls_out_of_tolerance_after_its_base_location_is_done_is_dug_again(tmp_path):
-    """Two base locations; soil slips back in after both are done and inspected (as soil a neighbour sheds runs
-    into a finished lane): the revisit round drives back to the first, digs and inspects again, and passes the
-    second over once the soil is gone."""
+def two_base_mission(tmp_path):
+    """missions/quick.yaml with two base locations 1.2 m apart (and a smaller sweep, to be quick)."""
     text = open("missions/quick.yaml").read()
     for old, new in (("machine: hx300", "machine: " + str(Path("missions/machines/hx300.yaml").resolve())),
                      ("  - {x: 0.0, y: 0.0}", "  - {x: 0.0, y: -0.6}\n  - {x: 0.0, y: 0.6}"),
@@ -94,9 +92,45 @@ def test_a_share_that_falls_out_of_tolerance_after_its_base_location_is_done_is_
         text = text.replace(old, new)
     path = tmp_path / "two_bases.yaml"
     path.write_text(text)
+    return load_mission(path)
+
+
+def test_a_base_location_the_planner_cannot_work_is_passed_over_and_the_mission_goes_on(tmp_path):
+    """The planner finds nothing at the first base location: its rounds fail, it is recorded as unfinished with the
+    planner's reason, and the second is worked. Its digging lowers the soil the first shares (one soil level in
+    this scripted world), so in the revisit round the first is within tolerance, is inspected, and the mission
+    succeeds."""
+    world = SoilLevel(excess=0.25)
+    run = run_scripted(two_base_mission(tmp_path), world, 1800.0, planner_fails_at=lambda base: base.y < 0.0)
+    assert run.outcome.status == "success", (run.outcome.stopped_at, run.log.unfinished)
+    assert {c.base_index for c in run.log.cycles if c.status == "success"} == {1}
+    failed = [c for c in run.log.cycles if c.base_index == 0]
+    assert failed and all(c.status != "success" for c in failed)
+    assert [r.base_index for r in run.log.inspections] == [1, 0] and all(r.passed for r in run.log.inspections)
+    assert not run.log.unfinished  # finished after all, on the revisit
+
+
+def test_when_base_locations_cannot_be_finished_the_mission_fails_after_trying_them_all_and_says_why(tmp_path):
+    world = SoilLevel(excess=0.25)
+    run = run_scripted(two_base_mission(tmp_path), world, 3600.0, planner_fails_at=lambda base: True)
+    assert run.outcome.status == "failure"
+    assert {c.base_index for c in run.log.cycles} == {0, 1}  # both were tried, in both rounds
+    assert set(run.log.unfinished) == {0, 1}
+    tip = run.outcome.stopped_at  # where the tree failed, and what it said (the report's stopped_at)
+    assert tip["node"].endswith("AllBaseLocationsFinished?"), tip
+    for number in (1, 2):
+        assert f"base location {number} unfinished" in tip["feedback"], tip
+    assert "no grading pass reaches from this base" in tip["feedback"]
+
+
+def test_a_share_that_falls_out_of_tolerance_after_its_base_location_is_done_is_dug_again(tmp_path):
+    """Two base locations; soil slips back in after both are done and inspected (as soil a neighbour sheds runs
+    into a finished lane): the revisit round drives back to the first, digs and inspects again, and passes the
+    second over once the soil is gone."""
+    path = two_base_mission(tmp_path)
     world = SoilLevel(excess=0.25, landslip=0.25)
     world.landslip_after_inspections = 2  # the first round's two inspections
-    run = run_scripted(load_mission(path), world, 900.0)
+    run = run_scripted(path, world, 900.0)
     assert run.outcome.status == "success", run.outcome.reason
     inspections = run.log.inspections
     assert [r.base_index for r in inspections] == [0, 1, 0]  # the first base location again, not the second

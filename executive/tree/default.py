@@ -96,17 +96,22 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
                           ])}}
     else:
         work = until_within_tolerance
-    per_base = _sequence("AtBaseLocation", ["MoveBase", work])
+    # a base location whose work fails is recorded and the round goes on to the next (base_outcome.py)
+    per_base = {"Selector": {"name": "AtBaseLocationOrGoOn", "memory": True, "children": [
+        _sequence("AtBaseLocation", ["MoveBase", work, "BaseLocationFinished"]),
+        "BaseLocationUnfinished"]}}
     # then once more round the base locations whose share the map shows out of tolerance again (soil a later
     # base location's cycles shed can run down into a finished lane); the others are passed over
-    revisit = {"Selector": {"name": "RevisitIfNeeded", "memory": True,
-                            "children": ["WithinTolerance",
-                                         _sequence("AtBaseLocationAgain", ["MoveBase", copy.deepcopy(work)])]}}
+    revisit = {"Selector": {"name": "RevisitIfNeeded", "memory": True, "children": [
+        _sequence("StillWithinTolerance", ["FinishedEarlier", "WithinTolerance"]),
+        _sequence("AtBaseLocationAgain", ["MoveBase", copy.deepcopy(work), "BaseLocationFinished"]),
+        "BaseLocationUnfinished"]}}
     rounds = _sequence("BaseLocations", [
         {"ForEach": {"name": "ForEachBaseLocation", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
                      "child": per_base}},
         {"ForEach": {"name": "RevisitBaseLocations", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
                      "child": revisit}},
+        "AllBaseLocationsFinished",
     ])
     guard = {"EternalGuard": {"name": "SafetyGuard",
                               "conditions": ["EstopClear", "SensorsFresh", "WithinWorkspace"],
