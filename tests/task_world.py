@@ -29,7 +29,7 @@ from earthcut.plugins.base import Plugin
 from earthcut.plugins.inspection.base import InspectionCapture, Reconstruction, roi_grid
 from earthcut.plugins.mapping.results import ErrorStats, UpdateStats
 from earthcut.plugins.mpc.result import LocalTrajectory, MpcError, MpcResult, safe_stop
-from earthcut.plugins.planning.results import PHASES, CyclePlan, Outcome, ProfileKind
+from earthcut.plugins.planning.results import PHASES, CyclePlan, Outcome
 
 
 @dataclass
