@@ -30,7 +30,7 @@ from py_trees.common import Status
 from . import keys
 from .leaf import Leaf, Port
 
-#: the ports of the two recording leaves: which base location the round is at (not the log's last move: the
+#: the ports of the leaves here: which base location the round is at (not the log's last move: the
 #: revisit round passes over a finished base location without moving to it)
 _WHERE = {"base": Port(keys.BASE_LOCATION, "the base location being worked"),
           "base_locations": Port(keys.BASE_LOCATIONS, "all base locations, in visiting order")}
