@@ -23,8 +23,9 @@ has a pydantic ``Config`` model that the mission's ``backend:`` section (minus
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,6 +74,15 @@ class Backend(abc.ABC):
     #: machine time is the wall clock (a real machine): work that takes wall time must not block a tick.
     #: False for a simulator, whose clock only moves in :meth:`advance` (results must not depend on CPU speed)
     realtime: ClassVar[bool] = False
+
+    @classmethod
+    def validated_config(cls, config: BackendConfig | Mapping[str, Any] | None) -> BackendConfig:
+        """``config`` as this backend's own model: None gives its defaults, a mapping is validated."""
+        if config is None:
+            return cls.Config()
+        if isinstance(config, cls.Config):
+            return config
+        return cls.Config.model_validate(dict(config))
 
     def __init__(self, machine: Machine, site: SiteSetup, config: BackendConfig, seed: int = 0):
         self.machine = machine

@@ -51,7 +51,7 @@ from .background import BackgroundJob, JobState
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .reference_tracking import neutral
-from .state import measured_state
+from .state import base_number, measured_state
 
 
 @dataclass
@@ -114,7 +114,7 @@ class MoveBase(Leaf):
         log = self.context.log
         bases = list(self.read("base_locations"))
         log.base_count = len(bases)
-        log.base_index = next((i for i, b in enumerate(bases) if b == self._target), log.base_index)
+        log.base_index = base_number(self._target, bases, log.base_index)
 
     def terminate(self, new_status: Status) -> None:
         if self._job_running():

@@ -29,6 +29,7 @@ from py_trees.common import Status
 
 from . import keys
 from .leaf import Leaf, Port
+from .state import base_number
 
 #: the ports of the leaves here: which base location the round is at (not the log's last move: the
 #: revisit round passes over a finished base location without moving to it)
@@ -42,7 +43,7 @@ def base_index(leaf: Leaf) -> int:
         base, bases = leaf.read("base"), list(leaf.read("base_locations"))
     except KeyError:
         return leaf.context.log.base_index
-    return next((i for i, b in enumerate(bases) if b == base), leaf.context.log.base_index)
+    return base_number(base, bases, leaf.context.log.base_index)
 
 
 def failure_tip(node: Behaviour) -> Behaviour | None:

@@ -9,6 +9,7 @@ applied (:func:`measured_state`): no leaf reads the raw odometry pose.
 
 from __future__ import annotations
 
+from earthcut.model.frames import BasePose
 from earthcut.model.messages import MachineState
 from earthcut.model.work_share import WorkShare
 
@@ -31,6 +32,11 @@ def estimated_state(leaf: Leaf) -> MachineState:
         if estimate is not None and abs(estimate.time - backend.now()) < 1e-6:
             return estimate
     return measured_state(leaf)
+
+
+def base_number(base: BasePose, bases: list[BasePose], default: int) -> int:
+    """Index of ``base`` among the mission's base locations (``default`` if it is not one of them)."""
+    return next((i for i, b in enumerate(bases) if b == base), default)
 
 
 def current_share(leaf: Leaf) -> WorkShare | None:

@@ -87,10 +87,7 @@ class CanBackend(Backend):
     def __init__(self, machine: Machine, site: SiteSetup, config: CanConfig | Mapping[str, Any] | None = None,
                  seed: int = 0, *, bus: can.BusABC | None = None, clock: Clock | None = None,
                  sensors: SensorSource | None = None, truth: TruthSource | None = None):
-        if config is None:
-            config = CanConfig()
-        elif not isinstance(config, CanConfig):
-            config = CanConfig.model_validate(dict(config))
+        config = self.validated_config(config)
         super().__init__(machine, site, config, seed)
         self.cfg: CanConfig = config
         self.clock: Clock = clock or MonotonicClock(config.time_scale)

@@ -81,10 +81,7 @@ class SimBackend(Backend):
 
     def __init__(self, machine: Machine, site: SiteSetup, config: SimConfig | Mapping[str, Any] | None = None,
                  seed: int = 0):
-        if config is None:
-            config = SimConfig()
-        elif not isinstance(config, SimConfig):
-            config = SimConfig.model_validate(dict(config))
+        config = self.validated_config(config)
         super().__init__(machine, site, config, seed)
         self.cfg: SimConfig = config
         self.dt = 1.0 / config.control_rate
