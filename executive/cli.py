@@ -2,9 +2,13 @@
 
 Exit status: 0 ok (a run: the mission succeeded); 1 a run that failed, timed out, was
 stopped by a fault or raised; 2 a file with mistakes (located messages on stderr, never
-a traceback); 3 a run refused because something it needs is not built or not
-installed; 128+N a run stopped by signal N (Ctrl-C: 130); 70 a bug in earthcut itself
-(one line; ``EARTHCUT_DEBUG=1`` shows the traceback).
+a traceback) or a wrong command line; 3 a run refused because something it needs is not
+built or not installed; 128+N a run stopped by signal N (Ctrl-C: 130); 70 a bug in
+earthcut itself (one line; ``EARTHCUT_DEBUG=1`` shows the traceback). The README lists
+them too.
+
+The commands that do not simulate (``validate``, ``tree``, ``schema``, ``replay``) never
+import PyBullet: the ``sim`` backend imports it on first use (``backends/sim/world.py``).
 """
 
 from __future__ import annotations
@@ -20,33 +24,53 @@ from typing import Any
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_NOT_RUNNABLE, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
+EPILOG = """exit status: 0 ok (run: the mission succeeded), 1 a run failed, timed out or was stopped by a fault,
+2 a file or command line with mistakes, 3 a run refused (unbuilt leaves, missing plugin or backend),
+128+N a run stopped by signal N (Ctrl-C: 130), 70 a bug in earthcut (EARTHCUT_DEBUG=1 shows the traceback)"""
+
+
+def _version() -> str:
+    from importlib import metadata  # noqa: PLC0415
+
+    try:
+        return metadata.version("earthcut")
+    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown (not installed)"
+
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="earthcut",
-        description="Behaviour-tree task executive for an autonomous excavator: validate, show and run missions.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+        description="Behaviour-tree task executive for an autonomous excavator: validate, show and run missions.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
+                        help="print earthcut's version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("validate", help="check mission files (exit 0 when valid, 2 with located messages when not)")
-    p.add_argument("missions", nargs="+", metavar="MISSION")
+    p.add_argument("missions", nargs="+", metavar="MISSION", help="mission files (YAML)")
 
     p = sub.add_parser("schema", help="print the JSON Schema of mission (or machine) files, for editor completion")
-    p.add_argument("which", nargs="?", choices=("mission", "machine"), default="mission")
+    p.add_argument("which", nargs="?", choices=("mission", "machine"), default="mission",
+                   help="the schema of mission files (default) or of machine files")
 
     p = sub.add_parser("tree", help="print a mission's task tree")
-    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("mission", metavar="MISSION", help="a mission file")
     p.add_argument("--format", choices=("unicode", "ascii", "dot", "yaml"), default=None,
                    help="unicode (default where the terminal can), ascii, dot (Graphviz) or yaml (a tree: section)")
 
     sub.add_parser("plugins", help="list installed plugins, backends and behaviours, by family")
 
-    p = sub.add_parser("run", help="run a mission against a backend and write report.json")
-    p.add_argument("mission", metavar="MISSION")
+    p = sub.add_parser("run", help="run a mission against a backend; write report.json and run.mcap")
+    p.add_argument("mission", metavar="MISSION", help="a mission file")
     p.add_argument("--backend", metavar="NAME", help="backend to use instead of the mission's backend.kind")
     p.add_argument("--out", metavar="DIR", help="output folder (default: runs/<mission>-<time>)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed for the backend's noise (default 0)")
     p.add_argument("--allow-unbuilt", action="store_true",
                    help="run even though the tree has leaves that are not built yet (they fail when reached)")
+    p.add_argument("--no-log", action="store_true",
+                   help="do not write the run log (run.mcap: the tree, machine, map and LiDAR over time, for "
+                        "Foxglove and earthcut replay)")
     p.add_argument("--emulate", action="store_true",
                    help="with --backend can: start the emulated machine (earthcut emulate) in its own process and "
                         "connect to it over the loopback")
@@ -58,7 +82,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("emulate", help="the mission's excavator emulated behind CAN (socketcand hub on 127.0.0.1), "
                                        "until Ctrl-C")
-    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("mission", metavar="MISSION", help="the mission whose machine and site are emulated")
     p.add_argument("--port", type=int, default=29536, help="CAN hub port (default 29536; 0: any free one)")
     p.add_argument("--sensor-port", type=int, default=29537, help="sensor stream port (default 29537; 0: any)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the simulator's noise (default 0)")
@@ -67,14 +91,23 @@ def _parser() -> argparse.ArgumentParser:
                    help="machine seconds per wall second (default 1: real time; below 1: slow motion for a computer "
                         "too slow for the executive in real time; the backend's time_scale must match)")
 
+    p = sub.add_parser("replay", help="summarise a run from its run.mcap (the tree's timeline, dig cycles, faults); "
+                                      "--at T: the tree at machine time T")
+    p.add_argument("run", metavar="RUN", help="a run folder (runs/<mission>-<time>) or its run.mcap")
+    p.add_argument("--at", type=float, metavar="T",
+                   help="print every node's status and feedback as they were after the last tick at or before T "
+                        "seconds of machine time, and the machine's state then")
+    p.add_argument("--depth", type=int, metavar="N",
+                   help="levels of the tree to show, the root being 1 (default: 4 in the summary, all with --at)")
+
     p = sub.add_parser("bench", help="run the benchmarks under bench/ and print their figures")
     p.add_argument("names", nargs="*", metavar="NAME", help="benchmark modules (default: all)")
     p.add_argument("--json", action="store_true", help='print one JSON object {"<component>.<figure>": value}')
     p.add_argument("--quick", action="store_true", help="fewer repeats")
 
     # its options are the demo's own (earthcut sim-demo --help); main() passes them through
-    sub.add_parser("sim-demo", help="a scripted dig-dump cycle on the simulator; saves before/after height maps",
-                   add_help=False)
+    sub.add_parser("sim-demo", help="a scripted dig-dump cycle on the simulator; saves before/after height maps "
+                                    "(its options: earthcut sim-demo --help)", add_help=False)
 
     p = sub.add_parser("ba", help="bundle-adjust a BAL problem file with the inspection's solver; print costs and time")
     p.add_argument("file", metavar="FILE", help='a "Bundle Adjustment in the Large" text file (.txt or .bz2)')
@@ -91,6 +124,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = _parser()
     args, extra = parser.parse_known_args(argv)
+    if args.command is None:  # bare `earthcut`: what it can do
+        if extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        parser.print_help()
+        return EXIT_OK
     if args.command == "sim-demo":
         args.demo_args = extra
     elif extra:
@@ -150,8 +188,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if mission.finishable is not None:
             shares = ", ".join(f"{100 * share:.0f} %" for share in mission.finishable.shares())
             finish = f", finishable from each base location: {shares} of the ROI"
+        loads = max(int(round(volume / mission.machine.bucket_capacity)), 1 if volume > 0 else 0)
         print(f"{path}: ok: mission {mission.name!r}, {bases} base location{'s' if bases != 1 else ''}, "
-              f"cut {volume:.1f} m^3 (~{volume / mission.machine.bucket_capacity:.0f} bucket loads){finish}, "
+              f"cut {volume:.1f} m^3 (~{loads} bucket load{'s' if loads != 1 else ''}){finish}, "
               f"{tree}{unbuilt}")
     return status
 
@@ -238,7 +277,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     emulate = "spawn" if args.emulate else "attach" if args.emulator else None
     return run_mission(args.mission, backend_name=args.backend, out=out, seed=args.seed,
-                       allow_unbuilt=args.allow_unbuilt, emulate=emulate, time_scale=args.time_scale)
+                       allow_unbuilt=args.allow_unbuilt, emulate=emulate, time_scale=args.time_scale,
+                       run_log=not args.no_log)
 
 
 # ----------------------------------------------------------------------------- emulate
@@ -273,15 +313,41 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(f"earthcut bench: no benchmark {', '.join(map(repr, unknown))}; available: {', '.join(available)}",
               file=sys.stderr)
         return EXIT_INVALID
-    figures: dict[str, float] = {}
+    figures: dict[str, float | int] = {}
     for name in args.names or bench.by_default():
-        results = bench.run(name, quick=args.quick)
+        results = {key: _figure(value) for key, value in bench.run(name, quick=args.quick).items()}
         figures.update(results)
         if not args.json:
             for key, value in results.items():
-                print(f"{key}\t{value:.6g}")
+                print(f"{key}\t{value}" if isinstance(value, int) else f"{key}\t{value:.6g}")
     if args.json:
         print(json.dumps(figures))
+    return EXIT_OK
+
+
+def _figure(value: float) -> float | int:
+    """A whole-numbered figure (a count: cycles, iterations, a 0/1 flag) as an integer, the rest as it is."""
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return int(value)
+    return value
+
+
+# ----------------------------------------------------------------------------- replay
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import ReplayError, replay
+
+    if args.depth is not None and args.depth < 1:
+        print("earthcut replay: --depth must be at least 1", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        replay(args.run, sys.stdout, at=args.at, depth=args.depth)
+    except ReplayError as exc:
+        print(f"earthcut replay: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     return EXIT_OK
 
 

@@ -124,8 +124,9 @@ class Registry:
             self._discover()
 
     def _discover(self) -> None:
+        installed = metadata.entry_points()  # one scan of the installed distributions, not one per group
         for family, group in GROUPS.items():
-            for point in metadata.entry_points(group=group):
+            for point in installed.select(group=group):
                 if point.name in self._entries[family]:
                     continue  # first installed wins; a duplicate would be ambiguous anyway
                 dist = getattr(point, "dist", None)

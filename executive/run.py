@@ -29,6 +29,7 @@ from .mission_report import TruthRecorder, mission_results
 from .progress import Progress
 from .registry import LoadFailed, RegistryError, default_registry
 from .report import RunReport
+from .run_log import FILE_NAME as RUN_LOG_FILE, RunLog
 from .runner import RunOutcome, RunSettings, run_tree
 from .tree import BuiltTree, build_tree
 from .tree.build import plugin_users
@@ -129,6 +130,23 @@ def _results(report: RunReport, mission: LoadedMission, backend: Any, mapper: An
         setattr(report, name, value)
 
 
+def _open_log(out: Path, mission: LoadedMission, built: BuiltTree, backend: Any, context: MissionContext,
+              metadata: dict[str, Any]) -> RunLog | None:
+    """The run log, or None (with a warning) if its file cannot be written: the run goes on without it."""
+    try:
+        return RunLog(out / RUN_LOG_FILE, mission, built.root, backend, context, metadata=metadata)
+    except OSError as exc:
+        print(f"warning: no run log ({exc}); the run goes on without it", file=sys.stderr)
+        return None
+
+
+def _now(backend: Any) -> float | None:
+    try:
+        return float(backend.now())
+    except Exception:  # noqa: BLE001 - a stopped backend may not tell the time: the log then ends without it
+        return None
+
+
 def _seed(mission: LoadedMission, emulated: bool) -> None:
     seed_blackboard(mission)
     if emulated and mission.spec.calibration.allow_nominal is None:  # the emulated sensors sit where the file says
@@ -138,8 +156,10 @@ def _seed(mission: LoadedMission, emulated: bool) -> None:
 
 def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path | None = None, seed: int = 0,
                 allow_unbuilt: bool = False, handle_signals: bool = True, progress_display: bool | None = None,
-                emulate: str | None = None, time_scale: float = 1.0) -> int:
+                emulate: str | None = None, time_scale: float = 1.0, run_log: bool = True) -> int:
     """Run a mission file; returns the exit status (see :mod:`earthcut.executive.cli`).
+
+    ``run_log``: write ``run.mcap`` beside the report (:mod:`.run_log`; ``earthcut run --no-log`` turns it off).
 
     ``emulate``: the ``can`` backend against the mission's machine emulated by ``earthcut
     emulate`` — ``"spawn"`` started here as a child process, ``"attach"`` one started by hand
@@ -189,7 +209,7 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
                                       backend_selection.config.model_copy(update=update), backend_selection.cls)
     try:
         return _run_on(mission, built, backend_selection, plugins, context, out, seed, backend_label,
-                       handle_signals, progress_display, emulated=emulate is not None)
+                       handle_signals, progress_display, emulated=emulate is not None, run_log=run_log)
     finally:
         if emulator is not None:
             emulator.stop()
@@ -197,7 +217,7 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
 
 def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selection, plugins: dict[str, Selection],
             context: MissionContext, out: Path, seed: int, backend_label: str, handle_signals: bool,
-            progress_display: bool | None, emulated: bool) -> int:
+            progress_display: bool | None, emulated: bool, run_log: bool = True) -> int:
     """The run itself, once everything it needs is there."""
     instances: dict[str, Any] = {family: s.cls(mission.machine, s.config) for family, s in plugins.items()}
     backend = backend_selection.cls(mission.machine, site_setup(mission), backend_selection.config, seed)
@@ -211,22 +231,38 @@ def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selecti
                           dumps=DumpRecorder(backend, context.log, mission.dump_area()))
     mapper = instances.get("mapping")
     progress = Progress(context.log, lambda: _map_within(mapper, mission), live=progress_display)
+    log = _open_log(out, mission, built, backend, context, {
+        "mission": mission.name, "mission_file": str(mission.path), "backend": backend_label, "seed": seed,
+        "tick_rate_hz": settings.tick_rate_hz, "started_at": report.started_at}) if run_log else None
 
     def after_tick(tick: int, now: float) -> None:
         truth(tick, now)
         progress(tick, now)
+        if log is not None:
+            log(tick, now)
 
+    outcome = None
     try:
         outcome = run_tree(built.root, backend, settings, handle_signals=handle_signals,
                            before_first_tick=lambda: _seed(mission, emulated), after_tick=after_tick)
     finally:
         progress.close()
+        if log is not None:
+            summary = None if outcome is None else {
+                "status": outcome.status, "reason": outcome.reason, "ticks": outcome.ticks,
+                "machine_s": f"{outcome.machine_s:.3f}", "wall_s": f"{outcome.wall_s:.3f}",
+                "stopped_at": (outcome.stopped_at or {}).get("node", "")}
+            log_stats = log.close(summary, now=_now(backend) if outcome is not None else None)
+    assert outcome is not None  # run_tree returns whatever ends the run; only an escaping exception skips this
     _fill(report, outcome)
     neutral_after_ms = getattr(backend, "neutral_after_ms", None)
     if callable(neutral_after_ms):  # a backend that knows when the valves were confirmed neutral
         for entry, ms in zip(report.faults, neutral_after_ms()):
             entry["neutral_after_ms"] = ms
     _results(report, mission, backend, mapper, context, truth, out)
+    if log is not None:
+        report.files["run_log"] = RUN_LOG_FILE
+        report.timing["run_log"] = log_stats.as_dict()
     close = getattr(backend, "close", None)
     if close is not None:
         close()

@@ -89,22 +89,11 @@ class _Recorder:
         self.root = root
         self.wall_clock = wall_clock
         self.nodes = list(root.iterate())  # the tree's shape is fixed; walked once, not every tick
-        self.paths: dict[object, str] = {}
-        self._name_paths(root, "", set())
-        self.stats = {node.id: BehaviourStats(self.paths[node.id], _type_name(node)) for node in self.nodes}
+        self.paths = node_paths(root)
+        self.stats = {node.id: BehaviourStats(self.paths[node.id], type_name(node)) for node in self.nodes}
         self.last = {node.id: node.status for node in self.nodes}
         self.history: list[Transition] = []
         self.truncated = False
-
-    def _name_paths(self, node: Behaviour, prefix: str, taken: set[str]) -> None:
-        path = f"{prefix}/{node.name}" if prefix else node.name
-        unique, n = path, 2
-        while unique in taken:
-            unique, n = f"{path}#{n}", n + 1
-        taken.add(unique)
-        self.paths[node.id] = unique
-        for child in node.children:
-            self._name_paths(child, unique, taken)
 
     def tick(self, tick: int, now: float, dt: float) -> None:
         """Tick the tree once, timing each node between the yields of the tick generator."""
@@ -147,7 +136,28 @@ class _Recorder:
             self.truncated = True
 
 
-def _type_name(node: Behaviour) -> str:
+def node_paths(root: Behaviour) -> dict[object, str]:
+    """Each node's path of names from the root (``Mission/Task/Preflight``), made unique with ``#2``, ``#3``;
+    the names report.json and the run log give the nodes."""
+    paths: dict[object, str] = {}
+    taken: set[str] = set()
+
+    def walk(node: Behaviour, prefix: str) -> None:
+        path = f"{prefix}/{node.name}" if prefix else node.name
+        unique, n = path, 2
+        while unique in taken:
+            unique, n = f"{path}#{n}", n + 1
+        taken.add(unique)
+        paths[node.id] = unique
+        for child in node.children:
+            walk(child, unique)
+
+    walk(root, "")
+    return paths
+
+
+def type_name(node: Behaviour) -> str:
+    """A node's type as the tree file names it (``Sequence``, ``PlanCycle``)."""
     node_type = node_type_of(node)
     return node_type.name if node_type else getattr(node, "kind", type(node).__name__)
 

@@ -24,15 +24,16 @@ is 10-50x faster (see docs/sim.md).
 from __future__ import annotations
 
 import contextlib
+import importlib
 import math
 import os
 import sys
 import tempfile
+from types import ModuleType
+from typing import Any
 
 import numpy as np
-import pybullet as pb
 from numpy.typing import NDArray
-from pybullet_utils import bullet_client
 
 from earthcut.model.frames import BasePose
 from earthcut.model.machine import Machine
@@ -42,6 +43,57 @@ from .terrain import Terrain
 
 FloatArray = NDArray[np.float64]
 JOINTS = ("swing", "boom", "stick", "bucket")
+
+#: what PyBullet's C module prints when it is imported (``pybullet build time: <date>``), dropped
+BANNER = b"pybullet build time:"
+
+
+def _import_quietly(name: str) -> ModuleType:
+    """Import ``name`` with the process's stdout and stderr (file descriptors 1 and 2) caught, and pass on
+    what it printed there except PyBullet's build-time banner, so that no command prints it."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            stream.flush()
+    try:
+        saved = (os.dup(1), os.dup(2))
+    except OSError:  # no such descriptors (an embedding host): nothing to guard
+        return importlib.import_module(name)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
+        try:
+            return importlib.import_module(name)
+        finally:
+            with contextlib.suppress(Exception):  # C stdio buffers the banner when stdout is not a terminal
+                import ctypes
+
+                ctypes.CDLL(None).fflush(None)
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            rest = b"".join(line for line in sink.read().splitlines(keepends=True) if not line.startswith(BANNER))
+            if rest:
+                sys.stderr.write(rest.decode(errors="replace"))
+
+
+class _OnFirstUse:
+    """A module imported (quietly) when one of its attributes is first read: loading the ``sim`` backend
+    to check a mission's ``backend:`` section (``earthcut validate``) does not import PyBullet."""
+
+    def __init__(self, name: str):
+        self._name = name
+        self._module: ModuleType | None = None
+
+    def __getattr__(self, attribute: str) -> Any:
+        if self._module is None:
+            self._module = _import_quietly(self._name)
+        return getattr(self._module, attribute)
+
+
+pb: Any = _OnFirstUse("pybullet")
+bullet_client: Any = _OnFirstUse("pybullet_utils.bullet_client")
 
 
 @contextlib.contextmanager

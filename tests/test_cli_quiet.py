@@ -1,0 +1,126 @@
+"""A quiet, quick command line: no PyBullet banner, no simulator for the commands that do not simulate,
+--version, a bare `earthcut` that lists the commands, help for every argument, counts as integers."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from earthcut.executive import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = str(ROOT / "missions" / "quick.yaml")
+BANNER = "pybullet build time"
+
+#: what a plugin needs only when it works (the simulator is tested apart: it must never be there)
+PLUGIN_HEAVY = ("cv2", "osqp", "cvxpy", "kiss_icp", "scipy.optimize")
+
+_MODULES_AFTER = """
+import json, sys
+from earthcut.executive.cli import main
+rc = main(sys.argv[1:])
+sys.stdout.flush()
+print("\\nMODULES " + json.dumps({"rc": rc, "modules": sorted(sys.modules)}))
+"""
+
+
+def modules_after(*argv: str) -> tuple[int, set[str], str, str]:
+    """Run the command line in a fresh interpreter; its exit status, the modules it imported, stdout, stderr."""
+    result = subprocess.run([sys.executable, "-c", _MODULES_AFTER, *argv], capture_output=True, text=True,
+                            timeout=300, cwd=ROOT)
+    out, _, tail = result.stdout.rpartition("\nMODULES ")
+    assert tail, result.stderr
+    found = json.loads(tail)
+    return found["rc"], set(found["modules"]), out, result.stderr
+
+
+@pytest.fixture(scope="module")
+def validate_and_tree():
+    return {"validate": modules_after("validate", QUICK), "tree": modules_after("tree", QUICK, "--format", "ascii")}
+
+
+@pytest.mark.parametrize("command", ["validate", "tree"])
+def test_commands_that_do_not_simulate_import_no_simulator_and_print_no_banner(validate_and_tree, command):
+    rc, modules, out, err = validate_and_tree[command]
+    assert rc == 0, err
+    assert not {m for m in modules if m == "pybullet" or m.startswith(("pybullet.", "pybullet_utils"))}
+    assert BANNER not in out and BANNER not in err
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the chosen plugins are imported for their Config models, and osqp_mpc.py (OsqpMpcConfig, "
+    "Status = osqp.SolverStatus at its top), the inspection plugins (cv2 at the top of dense.py, klt.py, ...) "
+    "and backends/sim/camera.py (cv2) import their solvers at module level: the plugin side has to move its "
+    "Config models to light modules or import the solvers where they are used"))
+@pytest.mark.parametrize("command", ["validate", "tree"])
+def test_commands_that_do_not_simulate_import_no_plugin_solver(validate_and_tree, command):
+    _, modules, _, _ = validate_and_tree[command]
+    assert not [m for m in PLUGIN_HEAVY if m in modules]
+
+
+def test_no_command_prints_the_pybullet_banner_not_even_one_that_simulates():
+    """`plugins` loads every backend; the simulator imports PyBullet when it builds its world, quietly."""
+    rc, _, out, err = modules_after("plugins")
+    assert rc == 0 and BANNER not in out and BANNER not in err
+    code = ("from earthcut.backends.sim import world\n"
+            "assert isinstance(world.pb.DIRECT, int)\n"  # the first use imports it
+            "print('imported')\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == "imported\n" and BANNER not in result.stderr
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as caught:
+        cli.main(["--version"])
+    assert caught.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("earthcut ") and out.strip().split()[1][0].isdigit()
+
+
+def test_bare_earthcut_lists_the_commands_and_the_exit_codes(capsys):
+    assert cli.main([]) == 0
+    out = capsys.readouterr().out
+    for command in ("validate", "schema", "tree", "plugins", "run", "replay", "emulate", "bench", "sim-demo", "ba",
+                    "urdf"):
+        assert f"    {command}" in out, command
+    assert "exit status" in out and "EARTHCUT_DEBUG" in out
+
+
+def _actions(parser: argparse.ArgumentParser, where: str = "earthcut"):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _actions(sub, f"{where} {name}")
+            for choice in action._choices_actions:
+                yield f"{where} {choice.dest}", choice
+        elif not isinstance(action, argparse._HelpAction):
+            yield where, action
+
+
+def test_every_argument_and_command_has_help():
+    missing = [f"{where}: {action.dest}" for where, action in _actions(cli._parser())
+               if not (action.help and action.help.strip()) or action.help == argparse.SUPPRESS]
+    assert not missing
+
+
+def test_counts_are_printed_as_integers(capsys, monkeypatch):
+    from earthcut import bench
+
+    monkeypatch.setattr(bench, "available", lambda: ["alpha"])
+    monkeypatch.setattr(bench, "by_default", lambda: ["alpha"])
+    monkeypatch.setattr(bench, "run", lambda name, quick=False: {"alpha.cycles": 7.0, "alpha.step_ms": 1.25,
+                                                                 "alpha.ok": 1.0})
+    assert cli.main(["bench", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"alpha.cycles": 7, "alpha.step_ms": 1.25, "alpha.ok": 1}
+    assert cli.main(["bench"]) == 0
+    assert capsys.readouterr().out.splitlines() == ["alpha.cycles\t7", "alpha.step_ms\t1.25", "alpha.ok\t1"]
+    assert cli.main(["validate", QUICK]) == 0
+    out = capsys.readouterr().out
+    assert "(~1 bucket load)" in out or "bucket loads)" in out
+    assert "~1.0" not in out
