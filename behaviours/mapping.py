@@ -15,9 +15,11 @@ from py_trees.common import Status
 from pydantic import Field
 
 from earthcut.plugins.mapping.base import MappingPlugin
+from earthcut.plugins.mapping.results import ErrorStats
 
 from . import keys
 from .leaf import Leaf, LeafConfig, Port
+from .nothing_more import nothing_more_to_dig
 from .state import current_share, measured_state
 
 #: "no limit" on over-excavation when only the soil left above the target matters [m]
@@ -164,15 +166,24 @@ class _MapCondition(Leaf):
             self.feedback_message = (f"{stats.fraction_within:.0%} of {what} within (need {fraction:.0%}), "
                                      f"{stats.max_above * 100:.0f} cm left at most, {stats.max_below * 100:.0f} cm "
                                      f"over-cut at most, {stats.coverage:.0%} seen")
+        met = self._judge(stats, met, what)
         return Status.SUCCESS if met else Status.FAILURE
+
+    def _judge(self, stats: ErrorStats, met: bool, what: str) -> bool:
+        """The verdict given the cells' criterion (``met``); subclasses add criteria and say so in the feedback."""
+        return met
 
 
 class WithinTolerance(_MapCondition):
-    """SUCCESS when the map says |estimate - target| < tolerance over ``min_fraction`` of the share's cells.
+    """SUCCESS when the map says |estimate - target| < tolerance over ``min_fraction`` of the share's cells
+    and, where a mean tolerance is set, the mean |error| over the share is within it.
 
     Not every cell: the map's own error on untouched ground (ranging noise, the swing
     encoder, occlusion) puts a few cells past any tight tolerance (docs/missions.md,
-    ``tolerances.fraction``).
+    ``tolerances.fraction``). The mean criterion (``tolerances.final_mean``) asks for a finish
+    the per-cell bound alone does not: a share whose every cell stands 5 cm high is within 10 cm.
+    It is dropped once the planner says it can do no more here (:mod:`.nothing_more`): another
+    cycle would not lower the mean, and the cells' criterion still decides.
     """
 
     summary = "map within final tolerance of the target over the share"
@@ -180,10 +191,38 @@ class WithinTolerance(_MapCondition):
     class Config(_MapCondition.Config):
         tolerance: float | None = Field(None, gt=0, description="largest allowed |error| [m]; default: the "
                                                                 "mission's tolerances.final")
+        mean_tolerance: float | None = Field(None, gt=0, description="largest allowed mean |error| over the share "
+                                                                     "[m]; default: the mission's "
+                                                                     "tolerances.final_mean (none: no mean "
+                                                                     "criterion)")
 
     def _limits(self) -> tuple[float, float]:
         tolerance = self._parameter_or_mission(self.config.tolerance, "final")
         return tolerance, tolerance
+
+    def _mean_limit(self) -> float | None:
+        if self.config.mean_tolerance is not None:
+            return float(self.config.mean_tolerance)
+        value = getattr(self._mission_tolerances(), "final_mean", None)
+        return None if value is None else float(value)
+
+    def _judge(self, stats: ErrorStats, met: bool, what: str) -> bool:
+        share = current_share(self)
+        index = share.index if share is not None else self.context.log.base_index
+        why = nothing_more_to_dig(self.context.log.cycles, index)
+        limit = self._mean_limit()
+        if not met:
+            if why is not None:  # what stays out of tolerance, the planner cannot take: say so
+                self.feedback_message += f"; {why}"
+            return False
+        if limit is None or stats.mean_abs <= limit:
+            return True
+        mean = f"mean |error| {stats.mean_abs * 100:.1f} cm (need {limit * 100:.1f} cm)"
+        if why is None:
+            self.feedback_message += f"; {mean}"
+            return False
+        self.feedback_message += f"; {mean} stands: {why}"
+        return True
 
 
 class WithinTipGradingThreshold(_MapCondition):

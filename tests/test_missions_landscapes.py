@@ -113,43 +113,59 @@ def test_the_json_schema_accepts_every_mission():
 
 
 def test_the_set_covers_the_landscapes_faces_and_soils():
+    """Fig. 9's four landscapes (the crater and the bumps in the ground worked, the design surface smooth: no
+    straight cutting edge can cut features narrower than itself), faces of 30 to 60 deg, the three soils."""
     kinds, faces, soils = set(), set(), set()
     for path in FILES:
         data = _load(path)
-        target = data["target"]
-        surface = _surface(target)
+        target, ground = _surface(data["target"]), data["site"]["ground"]
         soils.add(data["backend"].get("soil", "loam"))
-        if surface["kind"] == "plane":
+        assert target["kind"] in ("plane", "slope"), path.name  # a design surface a bucket can cut
+        bank = _surface(ground)
+        if target["kind"] == "plane":
             kinds.add("flat")
-        elif surface["kind"] == "slope_crater":
+        elif bank["kind"] == "slope_crater":
             kinds.add("crater")
-            assert surface["crater_radius"] == 0.7 and surface["crater_depth"] == 0.25
-        elif target["kind"] == "uneven":
+            assert bank["crater_radius"] == 0.7 and bank["crater_depth"] == 0.25
+        elif ground["kind"] == "uneven":
             kinds.add("uneven")
-            assert target["amplitude"] == 0.04 and target["wavelength"] == 0.8
-        elif surface["kind"] == "slope":
+            assert ground["amplitude"] >= 0.04 and ground["wavelength"] == 0.8
+        else:
             kinds.add("smooth")
-        if surface["kind"] in ("slope", "slope_crater"):
-            faces.add(surface["angle"])
-            ground = _surface(data["site"]["ground"])
+        if target["kind"] == "slope":
+            faces.add(target["angle"])
             # the bank is steeper than the target, and stands: below the soil's intact face angle
             cut_face = {"sandy_loam": 60, "loam": 65, "clay_loam": 70}[data["backend"].get("soil", "loam")]
-            assert surface["angle"] < ground["angle"] <= cut_face, path.name
+            assert target["angle"] < bank["angle"] <= cut_face, path.name
     assert kinds == {"smooth", "crater", "uneven", "flat"}
     assert {30, 45, 60} <= faces
     assert soils == {"sandy_loam", "loam", "clay_loam"}
 
 
+def test_the_ground_stands_above_the_target_over_every_roi():
+    """Digging only removes soil: a mission whose ground dips below its target anywhere in the ROI could not
+    meet its tolerance whatever the machine did."""
+    from pydantic import TypeAdapter
+
+    from earthcut.model.terrain import TerrainSpec, heights
+
+    spec = TypeAdapter(TerrainSpec)
+    for path in FILES:
+        data = _load(path)
+        roi = data["roi"]
+        cx, cy = roi["centre"]
+        x, y = np.meshgrid(np.linspace(cx - roi["depth"] / 2, cx + roi["depth"] / 2, 60),
+                           np.linspace(cy - roi["width"] / 2, cy + roi["width"] / 2, 50))
+        soil = heights(spec.validate_python(data["site"]["ground"]), x, y) - \
+            heights(spec.validate_python(data["target"]), x, y)
+        assert soil.min() >= -1e-9, (path.name, float(soil.min()))
+        assert soil.mean() > 0.2, path.name  # and there is a cut to make
+
+
 # ----------------------------------------------------------------------------- end to end (slow)
 
-#: ``flat`` (the quick subset) as measured (seed 0, shared 2-core VM, docs/results.md): success in 7 cycles,
-#: mean 4.2 cm, p95 7.8 cm, 98.4 % within 10 cm, power 0.59 and flow 0.91 of the limits. It meets the goal's
-#: share within and the limits; the mean and p95 it reaches are asserted with a little room, the goal's own
-#: figures are the xfail tests below.
-REACHED = {"final_mean_abs_m": 0.05, "final_p95_abs_m": 0.09}
-MISS_REASON = ("measured 4.2 cm mean, 7.8 cm p95: the whole formation is left 3-5 cm high (8 cm along the strip "
-               "nearest the machine) — digging stops once 98 % of the share is within tolerances.final (10 cm) on "
-               "the map, and a grading pass follows the target 2 cm above it; nothing asks for 3 cm")
+#: ``flat`` (the quick subset) as measured (seed 0, shared 2-core VM, docs/results.md): success in 9 cycles,
+#: mean 2.0 cm, p95 2.4 cm, 100 % within 10 cm, power 0.61 and flow 0.95 of the limits: every goal met.
 
 
 @pytest.fixture(scope="module")
@@ -160,10 +176,6 @@ def quick_run(tmp_path_factory):
     return mission, report
 
 
-def _goal(key: str) -> tuple[str, float]:
-    return next((op, goal) for k, op, goal in bench_missions.GOALS if k == key)
-
-
 @pytest.mark.slow
 def test_the_quick_mission_succeeds_on_the_true_terrain(quick_run):
     _, report = quick_run
@@ -171,29 +183,11 @@ def test_the_quick_mission_succeeds_on_the_true_terrain(quick_run):
     assert report["final_error"]["source"] == "true_terrain"
     figures = bench_missions.figures_of(report)
     assert figures["cycles"] >= 1
-    # the goals it meets
-    for key in ("final_within", "max_power_ratio", "max_flow_ratio"):
-        op, goal = _goal(key)
+    for key, op, goal in bench_missions.GOALS:  # the slope issue's goal, on the true terrain
         value = figures[key]
         assert math.isfinite(value) and (value <= goal if op == "<=" else value >= goal), (key, value, goal)
-    # what it reaches where it misses the goal
-    for key, reached in REACHED.items():
-        assert figures[key] <= reached, (key, figures[key])
+    assert figures["goal_met"] == 1.0
     assert figures["inspections_passed"] >= 1 and figures["inspection_median_abs_m"] <= 0.01
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(reason=MISS_REASON, strict=False)
-def test_the_quick_mission_meets_the_mean_error_goal(quick_run):
-    _, report = quick_run
-    assert report["final_error"]["mean_abs_m"] <= _goal("final_mean_abs_m")[1]
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(reason=MISS_REASON, strict=False)
-def test_the_quick_mission_meets_the_p95_error_goal(quick_run):
-    _, report = quick_run
-    assert report["final_error"]["p95_abs_m"] <= _goal("final_p95_abs_m")[1]
 
 
 @pytest.mark.slow

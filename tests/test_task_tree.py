@@ -51,21 +51,72 @@ def test_nothing_to_dig_when_the_share_is_already_within_tolerance(mission):
 
 
 def test_a_failed_phase_sends_neutral_and_the_cycle_is_retried(mission):
-    world = SoilLevel(excess=0.25)  # within the grading threshold: tip grading, whose lift fails every time
+    # within the grading threshold: tip grading, whose lift fails every time; the soil never goes (no cut
+    # completes its removal in this world), so the planner always has work
+    world = SoilLevel(excess=0.25, removal={"normal_digging": 0.0, "tip_grading": 0.0})
     outcome, log, planner, backend = run(mission, world, mpc_fail_in="lift", max_duration=200.0)
+    limit = mission.spec.executive.max_dig_cycles
     failed = [p for c in log.cycles for p in c.phases if p.status == "failure"]
     assert failed and all(p.phase == "lift" and p.code == 703 for p in failed)
     # the tree tried again after each failure, up to the mission's max_dig_cycles; tip grading first,
     # then (the TipGrade branch having failed) normal digging in the same cycle
-    assert len(log.cycles) == 2 * mission.spec.executive.max_dig_cycles
-    # digging gave up, and the inspection's retry began the next round with the tolerance check: the
-    # cuts (which do remove soil before each lift fails) had brought the ROI within it, so it inspected
-    assert outcome.status == "success" and len(log.inspections) == 1
-    assert log.inspections[0].start > max(c.end for c in log.cycles)
+    first_round = log.cycles[: 2 * limit]
+    assert [c.kind for c in first_round] == ["tip_grading", "normal_digging"] * limit
+    assert all(c.planned_kind and [p.phase for p in c.phases][-1] == "lift" for c in first_round)
+    assert outcome.status != "success"  # the soil stays: nothing finishes it
     # the last command of the tick the lift failed in (after the cut's) is neutral
     lift_end = failed[0].end
     at_failure = [c for c in backend.commands if abs(c.time - lift_end) < 1e-9]
     assert np.all(at_failure[-1].velocities == 0.0)
+
+
+def test_digging_ends_when_the_planner_can_do_no_more_and_the_map_is_within(mission):
+    """The cuts remove their soil before each lift fails: after one dig cycle (tip grading, then normal
+    digging, both failing in the lift) the soil is down to the target, both profiles answer that nothing is
+    left, and NothingMoreToDig? ends the digging at once (not max_dig_cycles later); the map being within
+    tolerance, it inspects and the mission succeeds."""
+    world = SoilLevel(excess=0.25)
+    outcome, log, planner, backend = run(mission, world, mpc_fail_in="lift", max_duration=200.0)
+    assert [(c.kind, c.planned_kind, c.outcome) for c in log.cycles] == [
+        ("tip_grading", "tip_grading", "OK"), ("normal_digging", "normal_digging", "OK"),
+        ("tip_grading", "", "NOTHING_TO_DIG"), ("normal_digging", "", "NOTHING_TO_DIG")]
+    assert outcome.status == "success" and len(log.inspections) == 1
+    assert log.inspections[0].start >= max(c.end for c in log.cycles)
+    said = [t.feedback for t in outcome.history if t.node.endswith("NothingMoreToDig?") and t.new == "SUCCESS"]
+    assert said and "can do no more" in said[0] and "NOTHING_TO_DIG" in said[0]
+
+
+def _with_final_mean(tmp_path, value: float):
+    text = open("missions/quick.yaml").read()
+    for old, new in (("machine: hx300", "machine: " + str(Path("missions/machines/hx300.yaml").resolve())),
+                     ("  final: 0.10", f"  final: 0.10\n  final_mean: {value}")):
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    path = tmp_path / "final_mean.yaml"
+    path.write_text(text)
+    return load_mission(path)
+
+
+def test_a_mean_tolerance_keeps_digging_a_share_whose_every_cell_is_within(tmp_path):
+    """5 cm of soil everywhere is within the 10 cm tolerance, but not within a 3 cm mean: one tip-grading
+    cycle takes it down, then the share is finished."""
+    world = SoilLevel(excess=0.05)
+    outcome, log, planner, _ = run(_with_final_mean(tmp_path, 0.03), world)
+    assert outcome.status == "success"
+    assert planner.kinds == ["tip_grading"] and [c.status for c in log.cycles] == ["success"]
+    assert world.excess == 0.0
+
+
+def test_the_mean_tolerance_gives_way_when_the_planner_can_do_no_more(tmp_path):
+    """The planner finds no cut and no grading pass anywhere: the mean criterion would keep the tree digging in
+    vain; after one dig cycle's answers it is dropped, the cells' criterion holds, and the share is inspected."""
+    world = SoilLevel(excess=0.05)
+    r = run_scripted(_with_final_mean(tmp_path, 0.03), world, 400.0, planner_fails_at=lambda base: True)
+    assert r.outcome.status == "success", r.outcome.reason
+    assert [c.kind for c in r.log.cycles] == ["tip_grading", "normal_digging"]
+    assert len(r.log.inspections) == 1 and world.excess == 0.05
+    said = [t.feedback for t in r.outcome.history if t.node.endswith("WithinTolerance?") and t.new == "SUCCESS"]
+    assert said and "mean |error| 5.0 cm (need 3.0 cm) stands: the planner can do no more here" in said[-1]
 
 
 def test_the_guard_stops_the_machine_mid_phase(mission):

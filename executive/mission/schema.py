@@ -102,9 +102,21 @@ class Tolerances(_Strict):
                             description="share of the base location's ROI cells that must be within `final` on the "
                                         "map (the map's own error on untouched ground puts a few cells past a tight "
                                         "tolerance; see docs/missions.md)")
+    final_mean: Positive | None = Field(
+        None, description="digging at a base location also needs the mean |error| over its share on the map at most "
+                          "this [m] (a finish: `final` bounds each cell, this the whole surface), unless the planner "
+                          "has nothing more it can dig there; default: no mean criterion")
     tip_grading_threshold: Positive = Field(
         description="switch from normal digging to tip grading once the remaining |error| is below this [m]")
     inspection: InspectionCriteria = Field(default_factory=InspectionCriteria)
+
+    @field_validator("final_mean")
+    @classmethod
+    def _below_final(cls, value: float | None, info: ValidationInfo) -> float | None:
+        final = info.data.get("final")
+        if value is not None and final is not None and value > final:
+            raise ValueError(f"must be at most the final tolerance ({final:g} m), got {value:g} m")
+        return value
 
     @field_validator("tip_grading_threshold")
     @classmethod

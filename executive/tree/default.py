@@ -24,10 +24,12 @@ one, so ``earthcut tree --format yaml`` shows an author exactly what to start fr
         │       │               │   ├── WithinTolerance?              -- nothing to do here
         │       │               │   └── DigCycles (Retry max_dig_cycles)
         │       │               │       └── DigThenCheck (Sequence, memory)
-        │       │               │           ├── DigCycle (Selector, memory)
-        │       │               │           │   ├── TipGrading: WithinTipGradingThreshold?, TipGrade
-        │       │               │           │   └── NormalDig
-        │       │               │           └── WithinTolerance?
+        │       │               │           ├── DigOrNothingMore (Selector, memory)
+        │       │               │           │   ├── DigCycle (Selector, memory)
+        │       │               │           │   │   ├── TipGrading: WithinTipGradingThreshold?, TipGrade
+        │       │               │           │   │   └── NormalDig
+        │       │               │           │   └── NothingMoreToDig?   -- the planner can do no more here
+        │       │               │           └── WithinTolerance?        -- the mean criterion drops then
         │       │               ├── Inspect
         │       │               └── InspectionPassed?      -- failure re-enters digging
         │       └── RevisitBaseLocations (ForEach /mission/base_locations)
@@ -85,7 +87,11 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
     until_within_tolerance = {"Selector": {"name": "DigUntilWithinTolerance", "memory": True, "children": [
         "WithinTolerance",
         {"Retry": {"name": "DigCycles", "num_failures": "max_dig_cycles",
-                   "child": _sequence("DigThenCheck", [{"Subtree": "DigCycle"}, "WithinTolerance"])}},
+                   "child": _sequence("DigThenCheck", [
+                       # a cycle, or the planner's word that it can do no more here (nothing_more.py)
+                       {"Selector": {"name": "DigOrNothingMore", "memory": True,
+                                     "children": [{"Subtree": "DigCycle"}, "NothingMoreToDig"]}},
+                       "WithinTolerance"])}},
     ]}}
     if mission.inspection is not None and mission.plugins.inspection is not None:
         work = {"Retry": {"name": "RedigUntilInspectionPasses", "num_failures": "max_inspections",

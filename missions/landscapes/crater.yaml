@@ -1,44 +1,50 @@
 # yaml-language-server: $schema=../../docs/schema/mission.schema.json
 #
-# Paper Fig. 9 (b), slope with a crater: the smooth 30 deg face of slope30.yaml, 1 m high, with a
-# bowl-shaped crater 0.7 m in radius and 0.25 m deep in it (the paper's second inspection scenario,
-# as in backends/sim/inspection_scene.py), cut from the same 40 deg bank. The crater is part of the
-# target: the machine has to dig the bowl into the face.
+# Paper Fig. 9 (b), slope with a crater: a 40 deg bank with a bowl-shaped crater 0.7 m in radius and
+# 0.25 m deep in its face (the paper's second inspection scenario's crater, backends/sim/inspection_scene.py),
+# cut back to the smooth 30 deg face of slope30.yaml, 1 m high. The crater is in the ground the machine
+# works, as a site has one (an old pit, a washout), not in the design surface: a bowl narrower than the
+# 1.45 m cutting edge cannot be cut by any straight-edged bucket (a plane's cut follows the highest target
+# across the edge: from the target alone that leaves 4.2 cm mean over this ROI, docs/results.md).
 #
-# One base location; the crater's centre is 0.8 m up the face, on the line the machine faces.
-# Soil: loam (intact face 65 deg).
+# Two base locations side by side, 1.1 m apart, the target's toe 6.5 m in front of their swing axes
+# (the paper's layout, as in slope45.yaml); the crater's centre is 1.0 m in front of the target's toe,
+# where 0.6 m of soil stands above the target, so its floor is still 0.35 m above it. Soil: loam
+# (intact face 65 deg).
 name: crater
-description: "Fig. 9 (b): 40 deg bank cut back to a 30 deg face with a crater 0.7 m in radius, 0.25 m deep (loam)"
+description: "Fig. 9 (b): 40 deg bank with a crater 0.7 m in radius, 0.25 m deep, cut back to a 30 deg face (loam)"
 
 machine: ../machines/hx300.yaml
 
 site:
   area: {x: [-6, 12], y: [-9, 7]}
   cell: 0.1
-  ground: {kind: slope, angle: 40, direction: 0, toe: 5.6, height: 1.3}
+  ground:
+    kind: slope_crater
+    angle: 40
+    direction: 0
+    toe: 5.6
+    height: 1.3
+    crater_centre: [7.0, 0.0]   # in the bank's face, on the line between the two base locations
+    crater_radius: 0.7          # m
+    crater_depth: 0.25          # m
 
-target:
-  kind: slope_crater
-  angle: 30
-  direction: 0
-  toe: 6.0
-  height: 1.0
-  crater_centre: [6.8, 0.0]   # 0.8 m up the face, on the line the machine faces
-  crater_radius: 0.7          # m
-  crater_depth: 0.25          # m
+target: {kind: slope, angle: 30, direction: 0, toe: 6.0, height: 1.0}
 
 roi: {kind: rectangle, centre: [6.75, 0.0], depth: 2.5, width: 2.0, heading: 0}
 
 tolerances:
   tip_grading_threshold: 0.30
   final: 0.10
+  final_mean: 0.03   # m: and a finish, 3 cm mean over each share on the map (the issue's goal)
   fraction: 0.98
   inspection: {max_mean_abs_error: 0.10, max_error_std: 0.08, min_coverage: 0.9}
 
-base_locations:
-  - {x: 0.0, y: 0.0}
+base_locations:                 # side by side, 1.1 m apart, straight at the face (slope45.yaml's layout)
+  - {x: -0.5, y: -0.55}
+  - {x: -0.5, y: 0.55}
 
-dump_site: {x: 2.5, y: -5.5, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
+dump_site: {x: 2.5, y: -6.0, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
 
 inspection: {swing_range: 60, boom_angle: 30, stereo_pairs: 12}
 

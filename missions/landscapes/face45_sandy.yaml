@@ -5,7 +5,8 @@
 # level bench behind. Stands for the paper's Fig. 9 (a) kind of landscape at the paper's own angle, and
 # with its two siblings (face45*.yaml) for the three soil presets.
 #
-# One base location; the bank's toe is 0.4 m in front of the target's, its crest 0.3 m above the bench.
+# Two base locations side by side, 1.1 m apart, the target's toe 6.5 m in front of their swing axes
+# (the paper's layout, as in slope45.yaml); the bank's toe is 0.4 m in front of the target's, its crest 0.3 m above the bench.
 name: face45_sandy
 description: "45 deg face, 1 m high, cut from a 55 deg bank (sandy_loam)"
 
@@ -23,13 +24,15 @@ roi: {kind: rectangle, centre: [6.75, 0.0], depth: 2.5, width: 2.0, heading: 0}
 tolerances:
   tip_grading_threshold: 0.30
   final: 0.10
+  final_mean: 0.03   # m: and a finish, 3 cm mean over each share on the map (the issue's goal)
   fraction: 0.98
   inspection: {max_mean_abs_error: 0.10, max_error_std: 0.08, min_coverage: 0.9}
 
-base_locations:
-  - {x: 0.0, y: 0.0}
+base_locations:                 # side by side, 1.1 m apart, straight at the face (slope45.yaml's layout)
+  - {x: -0.5, y: -0.55}
+  - {x: -0.5, y: 0.55}
 
-dump_site: {x: 2.5, y: -5.5, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
+dump_site: {x: 2.5, y: -6.0, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
 
 inspection: {swing_range: 60, boom_angle: 30, stereo_pairs: 12}
 

@@ -3,7 +3,8 @@
 # Paper Fig. 9 (d), flat ground: lower uneven level ground (5 cm bumps at 1.5 m) by 0.3 m to a level
 # formation over a 2.5 m x 2 m ROI — the paper's fourth inspection scenario, made by digging.
 #
-# One base location; the machine stands on the uneven ground itself. Soil: loam.
+# Two base locations side by side, 1.1 m apart, the target's toe 6.5 m in front of their swing axes
+# (the paper's layout, as in slope45.yaml); the machine stands on the uneven ground itself. Soil: loam.
 name: flat
 description: "Fig. 9 (d): uneven level ground lowered 0.3 m to a level formation (loam)"
 
@@ -26,13 +27,15 @@ roi: {kind: rectangle, centre: [6.75, 0.0], depth: 2.5, width: 2.0, heading: 0}
 tolerances:
   tip_grading_threshold: 0.30
   final: 0.10
+  final_mean: 0.03   # m: and a finish, 3 cm mean over each share on the map (the issue's goal)
   fraction: 0.98
   inspection: {max_mean_abs_error: 0.10, max_error_std: 0.08, min_coverage: 0.9}
 
-base_locations:
-  - {x: 0.0, y: 0.0}
+base_locations:                 # side by side, 1.1 m apart, straight at the face (slope45.yaml's layout)
+  - {x: -0.5, y: -0.55}
+  - {x: -0.5, y: 0.55}
 
-dump_site: {x: 2.5, y: -5.5, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
+dump_site: {x: 2.5, y: -6.0, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
 
 inspection: {swing_range: 60, boom_angle: 30, stereo_pairs: 12}
 

@@ -150,4 +150,5 @@ def error_stats(estimate: HeightMap, target: Target, polygon: ArrayLike,
         coverage=cover,
         cells=int(error.size),
         tolerance=tol,
+        mean_abs=float(np.abs(error).mean()),
     )
