@@ -18,7 +18,16 @@ _COMPARISONS = {"==": operator.eq, "!=": operator.ne, "<": operator.lt, "<=": op
 
 
 class Wait(Leaf):
-    """RUNNING until ``duration`` seconds of machine time have passed, then SUCCESS."""
+    """RUNNING until ``duration`` seconds of machine time have passed, then SUCCESS.
+
+    ==========================================  ===========================================
+    tick                                        answer
+    ==========================================  ===========================================
+    first (``initialise``)                      the start time noted on the machine clock
+    less than ``duration`` since the start      RUNNING
+    ``duration`` or more since the start        SUCCESS (a re-entry waits again)
+    ==========================================  ===========================================
+    """
 
     summary = "wait on the machine's clock"
 
@@ -39,7 +48,20 @@ class Wait(Leaf):
 
 
 class CheckBlackboard(Leaf):
-    """SUCCESS when the value at ``key`` compares true with ``value``, else FAILURE."""
+    """SUCCESS when the value at ``key`` compares true with ``value``, else FAILURE.
+
+    Every tick:
+
+    ==========================================  ===========================================
+    the blackboard at ``key``                   answer
+    ==========================================  ===========================================
+    nothing written there                       FAILURE
+    a value that cannot be compared (``<`` of   FAILURE, with the error
+    a string and a number)
+    ``actual op value`` is false                FAILURE
+    ``actual op value`` is true                 SUCCESS
+    ==========================================  ===========================================
+    """
 
     condition = True
     summary = "compare a blackboard value"
@@ -69,7 +91,7 @@ class CheckBlackboard(Leaf):
 
 
 class SetBlackboard(Leaf):
-    """Write ``value`` at ``key`` and succeed."""
+    """Write ``value`` at ``key`` and succeed (SUCCESS on every tick, writing again)."""
 
     summary = "write a blackboard value"
 
@@ -88,7 +110,7 @@ class SetBlackboard(Leaf):
 
 
 class Succeed(Leaf):
-    """SUCCESS at once (a placeholder an author can put in a tree on purpose)."""
+    """SUCCESS at once, every tick (a placeholder an author can put in a tree on purpose)."""
 
     summary = "succeed at once"
 
@@ -98,7 +120,7 @@ class Succeed(Leaf):
 
 
 class Fail(Leaf):
-    """FAILURE at once, with a message."""
+    """FAILURE at once, every tick, with ``message`` as its feedback."""
 
     summary = "fail at once"
 

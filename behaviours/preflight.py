@@ -19,7 +19,18 @@ from .safety import stopping_faults
 
 
 class BackendHealthy(Leaf):
-    """SUCCESS when the backend reports no stopping fault and a recent machine state."""
+    """SUCCESS when the backend reports no stopping fault and a recent machine state.
+
+    Every tick:
+
+    ==========================================  ===========================================
+    the backend                                 answer
+    ==========================================  ===========================================
+    a stopping fault raised                     FAILURE, naming the latest
+    state older than ``max_state_age``          FAILURE, with its age
+    otherwise                                   SUCCESS
+    ==========================================  ===========================================
+    """
 
     condition = True
     summary = "backend up, no stopping fault, state recent"
@@ -51,6 +62,18 @@ class CalibrationLoaded(Leaf):
     Applying a file's extrinsics to the machine model comes with the calibration issue;
     until then a file is checked, reported, and the nominal mounts are still what the
     plugins use — the report says so.
+
+    Every tick (``allow_nominal`` unset: yes in simulation, no on a real-time backend):
+
+    ==========================================  ===========================================
+    the mission's ``calibration``               answer
+    ==========================================  ===========================================
+    no file, nominal allowed                    ``source`` = "nominal"; SUCCESS
+    no file, nominal not allowed                FAILURE ``NO_CALIBRATION``
+    a file that cannot be read, is not YAML or  FAILURE ``BAD_CALIBRATION``, saying what
+    lacks a sensor's ``xyz``/``rpy``
+    a usable file                               ``source`` = its path; SUCCESS
+    ==========================================  ===========================================
     """
 
     condition = True
@@ -111,7 +134,19 @@ def calibration_problem(path: Path, sensors: tuple[str, ...]) -> str:
 
 
 class TargetReachable(Leaf):
-    """SUCCESS when every point of the ROI outline can be worked from some base location."""
+    """SUCCESS when every point of the ROI outline can be worked from some base location.
+
+    Every tick, the ROI outline sampled every 0.5 m at the target's height:
+
+    ==========================================  ===========================================
+    situation                                   answer
+    ==========================================  ===========================================
+    ROI, base locations or target not on the    FAILURE, naming the missing key
+    blackboard
+    a point no base location reaches            FAILURE, naming the point
+    every point within reach                    SUCCESS
+    ==========================================  ===========================================
+    """
 
     condition = True
     summary = "ROI outline within reach at target height"

@@ -18,7 +18,18 @@ def stopping_faults(backend: Backend) -> list[Fault]:
 
 
 class EstopClear(Leaf):
-    """SUCCESS while the backend has raised no stopping fault (an e-stop is one)."""
+    """SUCCESS while the backend has raised no stopping fault (an e-stop is one).
+
+    Every tick:
+
+    ==========================================  ===========================================
+    the backend's faults since start            answer
+    ==========================================  ===========================================
+    none of severity STOP or above              SUCCESS, "clear"
+    one or more (an e-stop, a bus or sensor     FAILURE, naming the latest (source, message,
+    fault that stopped the machine)             code); it stays FAILURE: faults are kept
+    ==========================================  ===========================================
+    """
 
     condition = True
     summary = "no e-stop or stopping fault since start"
@@ -39,6 +50,17 @@ class SensorsFresh(Leaf):
     The LiDARs are ``sensors`` (by default both of the machine file's). Until the first
     scans arrive a grace of ``max_age`` from the first tick applies; after that a sensor
     that falls silent fails the check, and with it the safety guard over the task.
+
+    Every tick, per LiDAR of ``sensors`` (age: machine time since its newest scan, or since
+    the first tick while it has sent none):
+
+    ==========================================  ===========================================
+    ages                                        answer
+    ==========================================  ===========================================
+    every age <= ``max_age``                    SUCCESS ("waiting for the first LiDAR scans"
+                                                until any arrived)
+    any age > ``max_age``                       FAILURE, naming each stale LiDAR and its age
+    ==========================================  ===========================================
     """
 
     condition = True

@@ -7,8 +7,8 @@ built or not installed; 128+N a run stopped by signal N (Ctrl-C: 130); 70 a bug 
 earthcut itself (one line; ``EARTHCUT_DEBUG=1`` shows the traceback). The README lists
 them too.
 
-The commands that do not simulate (``validate``, ``tree``, ``schema``, ``replay``) never
-import PyBullet: the ``sim`` backend imports it on first use (``backends/sim/world.py``).
+The commands that do not simulate (``validate``, ``show``, ``tree``, ``leaves``, ``schema``,
+``replay``) never import PyBullet: the ``sim`` backend imports it on first use (``backends/sim/world.py``).
 """
 
 from __future__ import annotations
@@ -49,6 +49,18 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("validate", help="check mission files (exit 0 when valid, 2 with located messages when not)")
     p.add_argument("missions", nargs="+", metavar="MISSION", help="mission files (YAML)")
+
+    p = sub.add_parser("show", help="draw a mission before it runs (site, ground and target, ROI, base locations with "
+                                    "footprint, reach and tail swing, what each can finish, dump area) as a PNG")
+    p.add_argument("mission", metavar="MISSION", help="a mission file")
+    p.add_argument("--out", metavar="PNG", help="the picture to write (default: <mission name>-site.png here)")
+
+    p = sub.add_parser("leaves", help="the reference of the tree's leaves: ports, parameters, plugin slots, truth "
+                                      "tables (docs/leaves.md is its --markdown)")
+    p.add_argument("names", nargs="*", metavar="LEAF", help="leaves to describe (default: every registered leaf)")
+    form = p.add_mutually_exclusive_group()
+    form.add_argument("--json", action="store_true", help="print one JSON object {leaves: [...], failed: [...]}")
+    form.add_argument("--markdown", action="store_true", help="print Markdown (docs/leaves.md)")
 
     p = sub.add_parser("schema", help="print the JSON Schema of mission (or machine) files, for editor completion")
     p.add_argument("which", nargs="?", choices=("mission", "machine"), default="mission",
@@ -195,17 +207,54 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return status
 
 
+# ----------------------------------------------------------------------------- show
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from .mission import load_mission
+
+    mission = load_mission(args.mission)  # a mistake: located messages, exit 2 (main)
+    print_messages(mission.warnings)
+    from .site_view import save_site_view  # noqa: PLC0415 - matplotlib only for this command
+
+    out = Path(args.out) if args.out else Path(f"{mission.name}-site.png")
+    save_site_view(mission, out)
+    print(f"{args.mission}: wrote {out}")
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------- leaves
+
+
+def _cmd_leaves(args: argparse.Namespace) -> int:
+    import difflib
+
+    from .leaf_reference import json_reference, markdown_reference, reference, text_reference
+    from .registry import default_registry
+
+    registry = default_registry()
+    known = registry.names("behaviours")
+    unknown = [n for n in args.names if n not in known]
+    if unknown:
+        for name in unknown:
+            close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; registered: {', '.join(known)}"
+            print(f"earthcut leaves: no leaf {name!r}{hint}", file=sys.stderr)
+        return EXIT_INVALID
+    ref = reference(registry, args.names or None)
+    render = json_reference if args.json else markdown_reference if args.markdown else text_reference
+    sys.stdout.write(render(ref))
+    return EXIT_OK
+
+
 # ----------------------------------------------------------------------------- schema
 
 
 def schema_json(which: str = "mission") -> str:
-    """The JSON Schema text committed under docs/schema/ (``earthcut schema`` prints it)."""
-    if which == "machine":
-        from earthcut.model.machine_file import MachineSpec as model
-    else:
-        from .mission.schema import Mission as model
-    schema = {"$schema": "https://json-schema.org/draft/2020-12/schema", **model.model_json_schema()}
-    return json.dumps(schema, indent=2) + "\n"
+    """The JSON Schema text committed under docs/schema/ (``earthcut schema`` prints it; see :mod:`.schemas`)."""
+    from .schemas import schema_json as text  # noqa: PLC0415
+
+    return text(which)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:

@@ -20,12 +20,12 @@ cannot follow the soil); see docs/sim.md.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from earthcut.model.bodies import BoxSet
 from earthcut.model.frames import Transform
+from earthcut.model.lazy import lazy_module
 from earthcut.model.machine_file import StereoCamera
 from earthcut.model.messages import CameraIntrinsics
 
@@ -33,6 +33,8 @@ from . import texture
 from .config import CameraSettings
 from .lidar import _slabs
 from .terrain import Terrain
+
+cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 FloatArray = NDArray[np.float64]
 
@@ -117,12 +119,13 @@ class StereoRenderer:
         valid = np.isfinite(depth) & terrain.inside(np.nan_to_num(px), np.nan_to_num(py))
         return depth, valid
 
-    def _upsample(self, coarse: FloatArray, interpolation: int = cv2.INTER_LINEAR) -> NDArray:
-        """Coarse per-ray values to every pixel (the outermost 1-2 pixels are extrapolated flat)."""
+    def _upsample(self, coarse: FloatArray, nearest: bool = False) -> NDArray:
+        """Coarse per-ray values to every pixel (the outermost 1-2 pixels are extrapolated flat); bilinear, or
+        ``nearest`` for masks."""
         grid = coarse.reshape(self.coarse_shape)
         size = (self.coarse_shape[1] * self.step, self.coarse_shape[0] * self.step)
         source = grid if grid.dtype == np.uint8 else grid.astype(np.float32)
-        full = cv2.resize(source, size, interpolation=interpolation)
+        full = cv2.resize(source, size, interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR)
         return full[:self.height, :self.width]
 
     def _visible_boxes(self, boxes: BoxSet, pose: Transform) -> list[int]:
@@ -168,7 +171,7 @@ class StereoRenderer:
         image *= self._upsample(shade)
         hole = self._upsample((~valid).astype(float)) > 0.5
         if machine.any():
-            hole_m = self._upsample(machine.astype(np.uint8), cv2.INTER_NEAREST).astype(bool)
+            hole_m = self._upsample(machine.astype(np.uint8), nearest=True).astype(bool)
             image[hole_m] = MACHINE_GREY
             hole &= ~hole_m
         image[hole] = 0.0

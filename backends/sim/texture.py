@@ -16,9 +16,12 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from earthcut.model.lazy import lazy_module
+
+cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 TILE = 1024  # texels per side of the periodic tile (3 m at the default texel)
 #: height shear of the two lookups (texture shift per metre of height change)

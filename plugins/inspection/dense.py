@@ -30,14 +30,16 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from earthcut.model.frames import Transform
 from earthcut.model.grid import HeightMap
+from earthcut.model.lazy import lazy_module
 from earthcut.model.messages import CameraIntrinsics, StereoPair
+
+cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 FloatArray = NDArray[np.float64]
 Float32Array = NDArray[np.float32]

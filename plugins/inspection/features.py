@@ -11,9 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from earthcut.model.lazy import lazy_module
+
+cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 FloatArray = NDArray[np.float64]
 

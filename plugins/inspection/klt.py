@@ -28,9 +28,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from earthcut.model.lazy import lazy_module
+
+cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

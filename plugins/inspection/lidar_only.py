@@ -35,18 +35,21 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-from kiss_icp.config import KISSConfig
-from kiss_icp.kiss_icp import KissICP
 from numpy.typing import NDArray
 from pydantic import Field
 from scipy.spatial.transform import Rotation
 
 from earthcut.model.frames import Transform
+from earthcut.model.lazy import lazy_module
 from earthcut.model.messages import LidarScan
 
 from .base import InspectionCapture, InspectionConfig, InspectionPlugin, PoseSigma, Reconstruction, roi_grid
 from .gridding import GriddingSettings, cell_stats, reconstruction
 from .plots import fill_orthophoto
+
+# KISS-ICP, imported on first use: a mission check never loads it (model/lazy.py)
+kiss_config = lazy_module("kiss_icp.config")
+kiss_pipeline = lazy_module("kiss_icp.kiss_icp")
 
 FloatArray = NDArray[np.float64]
 
@@ -122,14 +125,14 @@ class ScanAligner:
     """KISS-ICP odometry over one sweep's scans, degeneracy-aware (see the module's steps 2-5)."""
 
     def __init__(self, config: LidarOnlyConfig, sigma: PoseSigma):
-        kiss = KISSConfig()
+        kiss = kiss_config.KISSConfig()
         kiss.mapping.voxel_size = config.voxel
         kiss.data.deskew = False
         kiss.data.min_range, kiss.data.max_range = config.min_range, config.max_range
         kiss.registration.convergence_criterion = 1e-4
         kiss.registration.max_num_threads = 1
         kiss.adaptive_threshold.fixed_threshold = config.threshold
-        self.icp = KissICP(kiss)
+        self.icp = kiss_pipeline.KissICP(kiss)
         self.config = config
         self.sigma = sigma
         self.anchor: FloatArray | None = None  # the first scan's kinematic pose

@@ -17,21 +17,27 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cv2
-import matplotlib
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
 from earthcut.model.frames import Transform
 from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.lazy import lazy_module
 from earthcut.model.messages import StereoPair
 
 from .base import Reconstruction
 from .evaluation import roi_cells
+
+# imported on first use: a mission check never loads them (model/lazy.py)
+cv2 = lazy_module("cv2")
+matplotlib = lazy_module("matplotlib")
+mpl_figure = lazy_module("matplotlib.figure")
+mpl_agg = lazy_module("matplotlib.backends.backend_agg")
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 FloatArray = NDArray[np.float64]
 
@@ -118,13 +124,13 @@ def _figure(grid: GridSpec) -> Figure:
     """A figure shaped for the grid's extent (plus room for a colour bar)."""
     x0, x1, y0, y1 = grid.extent
     width = float(np.clip(5.5 * (x1 - x0) / max(y1 - y0, 1e-9) + 2.5, 5.0, 12.0))
-    return Figure(figsize=(width, 6.0), constrained_layout=True)
+    return mpl_figure.Figure(figsize=(width, 6.0), constrained_layout=True)
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
+    mpl_agg.FigureCanvasAgg(fig)
     fig.savefig(path, dpi=DPI)
     return path
 

@@ -13,13 +13,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from .observations import LEFT, RIGHT
 from .track_geometry import project
 from .track_stages import FeatureSet, Sweep, Tracks
+
+from earthcut.model.lazy import lazy_module
+
+cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 if TYPE_CHECKING:
     from .tracking import TrackingConfig

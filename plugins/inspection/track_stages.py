@@ -25,12 +25,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from earthcut.model.frames import Transform
 from earthcut.model.grid import HeightMap
+from earthcut.model.lazy import lazy_module
 from earthcut.model.messages import CameraIntrinsics, StereoPair
 
 from .features import detect
@@ -38,6 +38,8 @@ from .klt import KltConfig, KltResult, Pyramid, pyramid, track, translation_warp
 from .observations import LEFT, RIGHT, Observations
 from .track_geometry import (intersect_heightmap, map_normals, pixel_rays, plane_jacobian, point_normals, project,
                              right_pose, triangulate_rays)
+
+cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 if TYPE_CHECKING:
     from .tracking import TrackingConfig

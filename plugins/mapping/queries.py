@@ -15,15 +15,17 @@ from functools import lru_cache
 from typing import Literal
 
 import numpy as np
-from matplotlib.path import Path as PolygonPath
 from numpy.typing import ArrayLike, NDArray
 
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.lazy import lazy_module
 from earthcut.model.target import Target, target_heights_at
 from earthcut.model.kinematics import ArmKinematics
 
 from .results import ErrorStats, Profile
+
+mpl_path = lazy_module("matplotlib.path")  # imported on first use (model/lazy.py)
 
 FloatArray = NDArray[np.float64]
 
@@ -76,7 +78,7 @@ def _roi_mask_cached(grid: GridSpec, polygon: tuple[tuple[float, float], ...]) -
     if sub.size == 0:
         return mask
     xs, ys = sub.centres()
-    inside = PolygonPath(vertices).contains_points(np.column_stack([xs.ravel(), ys.ravel()]))
+    inside = mpl_path.Path(vertices).contains_points(np.column_stack([xs.ravel(), ys.ravel()]))
     mask[rows, cols] = inside.reshape(sub.shape)
     mask.setflags(write=False)
     return mask

@@ -48,18 +48,21 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from kiss_icp.mapping import VoxelHashMap
-from kiss_icp.registration import Registration
-from kiss_icp.voxelization import voxel_down_sample
 from numpy.typing import NDArray
 
 from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.lazy import lazy_module
 from earthcut.model.localisation import BaseCorrection
 from earthcut.model.machine import Machine
 from earthcut.model.messages import LidarScan
 
 from .config import RelocalisationConfig
 from .rejection import boxes_at, range_mask, swing_turned
+
+# KISS-ICP's parts, imported on first use: a mission check never loads them (model/lazy.py)
+kiss_mapping = lazy_module("kiss_icp.mapping")
+kiss_registration = lazy_module("kiss_icp.registration")
+kiss_voxels = lazy_module("kiss_icp.voxelization")
 
 FloatArray = NDArray[np.float64]
 
@@ -222,10 +225,10 @@ def kiss_align(target: FloatArray, source: FloatArray, config: RelocalisationCon
     """
     if config.kiss_iterations == 0:
         return np.zeros(4), 0
-    voxel_map = VoxelHashMap(config.voxel, 4.0 * config.max_range, config.max_points_per_voxel)
+    voxel_map = kiss_mapping.VoxelHashMap(config.voxel, 4.0 * config.max_range, config.max_points_per_voxel)
     voxel_map.add_points(target)
-    points = voxel_down_sample(source, config.source_voxel)
-    registration = Registration(max_num_iterations=1, convergence_criterion=0.0, max_num_threads=config.threads)
+    points = kiss_voxels.voxel_down_sample(source, config.source_voxel)
+    registration = kiss_registration.Registration(max_num_iterations=1, convergence_criterion=0.0, max_num_threads=config.threads)
     pose = np.eye(4)
     iterations = 0
     for iterations in range(1, config.kiss_iterations + 1):
@@ -349,7 +352,7 @@ def relocalise(before: Sequence[LidarScan], after: Sequence[LidarScan], machine:
     if surface is not None:
         target = np.vstack([target, map_points(surface, pivot, cfg.max_range, cfg.map_max_std)])
     plane = rasterise(target, cfg.surface_cell)
-    fine = voxel_down_sample(source, cfg.fine_voxel)
+    fine = kiss_voxels.voxel_down_sample(source, cfg.fine_voxel)
     x, fine_iterations, converged = refine(plane, fine, pivot, coarse, cfg, lever)
     iterations = kiss_iterations + fine_iterations
     candidate = correction_of(x, pivot)

@@ -18,12 +18,14 @@ import copy
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.lazy import lazy_module
 
 from .arm import PARTS, ArmModel, ArmPose
+
+ndimage = lazy_module("scipy.ndimage")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 FloatArray = NDArray[np.float64]
 

@@ -1,0 +1,41 @@
+"""Modules imported on first use: the heavy libraries of plugins and backends (OpenCV, OSQP, KISS-ICP,
+matplotlib, PyBullet) stay out of commands that only read a mission.
+
+``earthcut validate`` and ``earthcut tree`` load the chosen plugins and the backend for their
+``Config`` models, which live in the same modules as the code that solves and renders. Those
+modules name their heavy libraries through :class:`LazyModule` instead of a plain ``import``:
+the library is imported when the module first reads one of its attributes — in a run, not in
+a check of a file.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any
+
+
+class LazyModule:
+    """Stands for module ``name`` and imports it (with ``importer``) when an attribute is first read."""
+
+    def __init__(self, name: str, importer: Callable[[str], ModuleType] = importlib.import_module):
+        self._name = name
+        self._importer = importer
+        self._module: ModuleType | None = None
+
+    def __getattr__(self, attribute: str) -> Any:
+        if attribute.startswith("__") and attribute.endswith("__"):  # copy, pickle and inspect probe these
+            raise AttributeError(attribute)
+        if self._module is None:
+            self._module = self._importer(self._name)
+        return getattr(self._module, attribute)
+
+    def __repr__(self) -> str:
+        state = "imported" if self._module is not None else "not imported yet"
+        return f"<lazy module {self._name!r} ({state})>"
+
+
+def lazy_module(name: str) -> Any:
+    """Module ``name``, imported when first used (typed ``Any``, as a module's attributes are)."""
+    return LazyModule(name)
