@@ -10,6 +10,14 @@ same MPC with the integrator prediction (``actuator_dynamics: false``, the model
 before the valve lag and swing acceleration were added) and for the constraint-free
 baseline (the ablation). Then a 90 deg swing on the sim backend from the filtered
 state, with either prediction: the swing's overshoot past the dump.
+
+Side by side, in the same run: ``ilqr_al`` (iLQR with an augmented Lagrangian, the
+paper's solver), ``osqp`` and ``unconstrained``, on that closed loop and on the paper's
+power-limited case (the same cycle at 300 bar: the engine's power binds before the
+pumps' flow), as ``mpc.<method>_<figure>`` and ``mpc.power_limited.<method>_<figure>``
+with figures ``step_median_ms``, ``step_p99_ms``, ``max_violation_ratio`` (flow or power
+the opened valves demand in the plant over the limit) and ``tracking_rmse_m`` (RMS distance
+of the plant's bucket tip from the reference's over the run).
 """
 
 from __future__ import annotations
@@ -25,9 +33,11 @@ from earthcut.model.joint_filter import JointFilter
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 from earthcut.plugins.mpc import scenarios
+from earthcut.model.units import BAR
 from earthcut.plugins.mpc.baseline import UnconstrainedTracker
+from earthcut.plugins.mpc.ilqr_al import IlqrAlMpc
 from earthcut.plugins.mpc.osqp_mpc import OsqpMpc
-from earthcut.plugins.mpc.plant import RunLog, closed_loop
+from earthcut.plugins.mpc.plant import LoadProfile, RunLog, closed_loop
 
 STEPS = 300
 #: ticks after which the solver counts as warm (steady state)
@@ -49,6 +59,37 @@ def _figures(prefix: str, log: RunLog) -> dict[str, float]:
         f"{prefix}.max_stroke_excess_mm": 1e3 * log.stroke_excess,
         f"{prefix}.failed_ticks": float(np.count_nonzero(~log.ok)),
     }
+
+
+def tracking_rmse(log: RunLog) -> float:
+    """RMS distance [m] of the plant's bucket tip from the reference's, over the run's ticks."""
+    kin = log.machine.kinematics
+    error = kin.tip_position(log.q) - kin.tip_position(log.q_ref)
+    return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+
+
+def power_limited_load(pressure: float = 300.0) -> LoadProfile:
+    """The paper's power-limited case: every extend side at ``pressure`` bar (60 % on the retract sides).
+
+    At full pump flow that would be 250 kW against the 167 kW the engine gives the pumps: the
+    power limit binds at two thirds of the flow, throughout the cycle.
+    """
+    p = np.empty((4, 2))
+    p[:, 0] = pressure * BAR
+    p[:, 1] = 0.6 * pressure * BAR
+    return LoadProfile.constant(p)
+
+
+def _comparison(prefix: str, logs: dict[str, RunLog]) -> dict[str, float]:
+    """The side-by-side figures of each method's run."""
+    figures = {}
+    for method, log in logs.items():
+        figures[f"{prefix}.{method}_step_median_ms"] = float(np.median(log.step_ms))
+        figures[f"{prefix}.{method}_step_p99_ms"] = float(np.percentile(log.step_ms, 99))
+        figures[f"{prefix}.{method}_max_violation_ratio"] = log.max_violation_ratio
+        figures[f"{prefix}.{method}_tracking_rmse_m"] = tracking_rmse(log)
+        figures[f"{prefix}.{method}_failed_ticks"] = float(np.count_nonzero(~log.ok))
+    return figures
 
 
 def sim_swing_overshoot(machine: Machine, actuator_dynamics: bool = True) -> float:
@@ -79,10 +120,13 @@ def run(quick: bool = False) -> dict[str, float]:
     steps = 100 if quick else STEPS
     reference = scenarios.dig_cycle(cycles=2)
     load = scenarios.digging_load(cycles=2)
+    heavy = power_limited_load()
     mpc = OsqpMpc(machine)
     integrator = OsqpMpc(machine, OsqpMpc.Config(actuator_dynamics=False))
+    ilqr = IlqrAlMpc(machine)
     closed_loop(mpc, reference, load, 20)  # warm-up: imports, allocations, caches
     closed_loop(integrator, reference, load, 20)
+    closed_loop(ilqr, reference, load, 20)
     log = closed_loop(mpc, reference, load, steps)
     before = closed_loop(integrator, reference, load, steps)
     baseline = closed_loop(UnconstrainedTracker(machine), reference, load, steps)
@@ -90,6 +134,14 @@ def run(quick: bool = False) -> dict[str, float]:
     figures.update(_figures("mpc.integrator", before))
     figures["mpc.baseline_max_violation_ratio"] = baseline.max_violation_ratio
     figures["mpc.baseline_step_median_ms"] = float(np.median(baseline.step_ms))
+    ilqr_log = closed_loop(ilqr, reference, load, steps)
+    figures["mpc.ilqr_iterations_median"] = float(np.median(ilqr_log.iterations))
+    figures.update(_comparison("mpc", {"ilqr": ilqr_log, "osqp": log, "unconstrained": baseline}))
+    figures.update(_comparison("mpc.power_limited", {
+        "ilqr": closed_loop(ilqr, reference, heavy, steps),
+        "osqp": closed_loop(mpc, reference, heavy, steps),
+        "unconstrained": closed_loop(UnconstrainedTracker(machine), reference, heavy, steps),
+    }))
     figures["mpc.sim_swing_overshoot_deg"] = sim_swing_overshoot(machine)
     figures["mpc.integrator.sim_swing_overshoot_deg"] = sim_swing_overshoot(machine, actuator_dynamics=False)
     return figures

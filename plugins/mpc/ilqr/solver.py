@@ -1,0 +1,238 @@
+"""iLQR inside an augmented-Lagrangian loop: one tick's constrained solve.
+
+Outer loop (Powell-Hestenes-Rockafellar for inequalities): minimise cost + ``sum
+(max(0, lam + mu c)^2 - lam^2) / (2 mu)`` over the controls with iLQR until an
+iteration gains nothing more, then ``lam <- max(0, lam + mu c)`` and ``mu <- growth *
+mu`` on rows still violated, until every row's residual ``|max(c, -lam/mu)|``
+(violation, or a multiplier left on a row that is not active) is within
+``constraint_tolerance``. Multipliers are updated only after a finished inner solve:
+updated from an unfinished one (violations of 100 % and more in mid-solve plans) they
+grew to 100 times the QP's duals within a few ticks and the plans stalled.
+
+Controls are the valve references ``w`` in ``[-1, 1]`` (:mod:`.inputs`): the ramp
+limits (valve lag, swing acceleration) are bounds, kept by the backward pass.
+
+Inner loop (iLQR, Gauss-Newton, bounded controls as in control-limited DDP):
+derivatives of the merit for all steps at once (:class:`~.terms.Terms`), the backward
+pass (:mod:`.backward`, which clamps controls at their bounds), the forward pass for
+all step lengths at once, then the line search on the exact merit — the full step
+first (its outputs and Jacobians then serve the next iteration), else the shorter ones
+in one kinematics call. States are always the rollout of the velocities, so the
+dynamics hold exactly.
+
+Real-time iteration: a tick runs at most ``max_iterations`` LQ steps. The row terms
+are piecewise quadratic — a row's term switches on where ``lam + mu c > 0`` — and a
+model knows only the rows on at its iterate, so from a cold start an active set that
+spans many steps (the pump flow at its limit over a whole dig) is found over several
+iterations; an unfinished solve is used (the plugin scales its command onto the
+limits) and the next tick continues from it with its multipliers, so the active set
+carries over and a warm tick only has the horizon's new end and the new measurement
+to absorb.
+
+Warm start: the previous tick's controls and multipliers carried over by index onto
+the new step grid (aligned to machine time, like ``osqp``'s), multipliers of per-step
+rows rescaled with the step length as the weights are; penalties restart at
+``penalty_initial``. Without one: the reference rates scaled per step into the flow,
+power and velocity limits and followed as closely as the ramps allow, and zero
+multipliers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..problem import TrackingProblem
+from .backward import BoxDdp
+from .config import IlqrAlConfig
+from .inputs import ValveInputs
+from .terms import INPUT_ROWS, STROKE_ROWS, Outputs, Point, Terms, residual
+
+FloatArray = NDArray[np.float64]
+
+#: least share of the predicted decrease a step must achieve, and the step lengths tried (full first)
+ACCEPT = 1e-4
+STEPS = np.array([1.0, 0.5, 0.25, 0.1, 0.03])
+#: Levenberg-Marquardt schedule: factor after a full step, after a shorter one, after none; bounds.
+#: Undamped (0), the full step from the bench's cold start raised the merit 800-fold: the feedback
+#: of the free valve references, stiff with the flow rows' penalty, threw 30-50 of them against
+#: their bounds in the forward pass; damped by 10 the full step was taken from the second iteration.
+DAMPING_DOWN, DAMPING_UP, DAMPING_FAIL = 0.5, 4.0, 10.0
+DAMPING_MIN, DAMPING_MAX = 1e-2, 1e4
+
+
+class SolveFailed(RuntimeError):
+    """The solve produced no usable iterate (non-finite values, a failed factorisation)."""
+
+
+@dataclass(frozen=True)
+class Iterate:
+    """Controls and multipliers of a solve on its step grid (what the next tick starts from)."""
+
+    times: FloatArray  # (N+1,)
+    w: FloatArray  # (N, 4) valve references in [-1, 1]
+    lam_in: FloatArray  # (N, 40)
+    lam_st: FloatArray  # (N, 6)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A finished solve."""
+
+    u: FloatArray  # (N, 4)
+    q: FloatArray  # (N+1, 4)
+    iterate: Iterate
+    converged: bool
+    iterations: int  # LQ steps
+    outer: int  # multiplier updates + 1
+    violation: float  # largest row value (units of the limit; strokes in cm), 0 if none
+    residual: float
+
+
+def shift(previous: Iterate | None, times: FloatArray) -> Iterate | None:
+    """``previous`` carried over to the step ``times``; None if there is none or it does not cover them."""
+    if previous is None or not (previous.times[0] <= times[0] < previous.times[-1]):
+        return None
+    n = len(times) - 1
+    middle = 0.5 * (times[:-1] + times[1:])
+    old = np.clip(np.searchsorted(previous.times, middle, side="right") - 1, 0, n - 1)
+    scale = (np.diff(times) / np.diff(previous.times)[old])[:, None]
+    return Iterate(times, previous.w[old], scale * previous.lam_in[old], scale * previous.lam_st[old])
+
+
+def cold_controls(problem: TrackingProblem, inputs: ValveInputs) -> FloatArray:
+    """Controls following the reference rates, scaled per step into the flow, power and velocity limits,
+    as closely as the ramps let them (cold start only: a loop over the steps, about 1 ms)."""
+    u = problem.u_ref
+    plus, minus = np.maximum(u, 0.0), np.maximum(-u, 0.0)
+    flow = plus @ problem.area_extend + minus @ problem.area_retract
+    power = plus @ problem.power_plus + minus @ problem.power_minus
+    with np.errstate(divide="ignore"):
+        scale = np.minimum.reduce([np.ones(len(u)), problem.flow_max / flow, problem.power_max / power,
+                                   np.min(problem.velocity_max / np.abs(u), axis=1)])
+    target = u * scale[:, None]
+    w = np.empty_like(target)
+    v = problem.v0.copy()
+    for k in range(len(target)):
+        w[k] = np.clip((target[k] - inputs.gain[k] * v) / inputs.scale[k], -1.0, 1.0)
+        v = inputs.gain[k] * v + inputs.scale[k] * w[k]
+    return w
+
+
+class AlIlqr:
+    """Solves one :class:`TrackingProblem` with iLQR under an augmented Lagrangian."""
+
+    def __init__(self, config: IlqrAlConfig, outputs: Outputs, length_min: FloatArray, length_max: FloatArray):
+        self.config = config
+        self.outputs = outputs
+        self.length_min, self.length_max = length_min, length_max
+        #: Levenberg-Marquardt damping of the controls' curvature, adapted per iteration, kept across ticks
+        self.damping = config.damping_initial
+
+    def solve(self, problem: TrackingProblem, start: Iterate | None) -> Outcome:
+        cfg = self.config
+        n = problem.steps
+        terms = Terms(problem, self.outputs, self.length_min, self.length_max)
+        inputs = ValveInputs(problem)
+        ddp = BoxDdp(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
+        if start is None:
+            w, lam = cold_controls(problem, inputs), (np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS)))
+        else:
+            w, lam = np.clip(start.w, -1.0, 1.0), (start.lam_in, start.lam_st)
+        mu = (np.full((n, INPUT_ROWS), cfg.penalty_initial), np.full((n, STROKE_ROWS), cfg.penalty_initial))
+        x = self._point(terms, inputs, problem, w, lam, mu)
+        iterations = outer = 0
+        converged = settled = False
+        res = np.inf
+        while iterations < cfg.max_iterations:
+            iterations += 1
+            x, settled = self._iterate(terms, inputs, ddp, problem, x, lam, mu)
+            if not settled:
+                continue
+            # the inner problem is solved for these multipliers and penalties: done, or update them
+            res = max(residual(x.c_in, lam[0], mu[0]), residual(x.c_st, lam[1], mu[1]))
+            if res <= cfg.constraint_tolerance:
+                converged = True
+                break
+            if outer >= cfg.max_outer:
+                break
+            lam, mu = self._update(x, lam, mu)
+            outer += 1
+            settled = False
+            x.merit = x.cost + float(terms.penalties(x.c_in, x.c_st, lam, mu))
+        violation = max(0.0, float(x.c_in.max()), float(x.c_st.max()))
+        if settled and not converged:  # the last inner solve finished: the next tick starts from its update
+            lam = self._update(x, lam, mu)[0]
+        assert x.w is not None
+        return Outcome(x.u, x.q, Iterate(problem.times, x.w, *lam), converged, iterations, outer + 1,
+                       violation, res)
+
+    # ------------------------------------------------------------------ parts
+
+    @staticmethod
+    def _states(problem: TrackingProblem, u: FloatArray) -> FloatArray:
+        """States ``(..., N+1, 4)`` of velocities ``(..., N, 4)`` from the measured start (any leading axes)."""
+        previous = np.concatenate([np.broadcast_to(problem.v0, u.shape[:-2] + (1, 4)), u[..., :-1, :]], axis=-2)
+        trail = (problem.step_lengths - problem.lead)[:, None]
+        q = np.empty(u.shape[:-2] + (len(problem.times), 4))
+        q[..., 0, :] = problem.q0
+        q[..., 1:, :] = problem.q0 + np.cumsum(problem.lead[:, None] * u + trail * previous, axis=-2)
+        return q
+
+    def _point(self, terms: Terms, inputs: ValveInputs, problem: TrackingProblem, w: FloatArray, lam, mu
+               ) -> Point:
+        u = inputs.velocities(w)
+        x = terms.evaluate(u, self._states(problem, u), lam, mu)
+        x.w = w
+        self._check(x)
+        return x
+
+    @staticmethod
+    def _check(x: Point) -> None:
+        if not (np.isfinite(x.merit) and np.all(np.isfinite(x.u)) and np.all(np.isfinite(x.h))
+                and (x.jac is None or np.all(np.isfinite(x.jac)))):
+            raise SolveFailed("non-finite cost, outputs or Jacobians (kinematics outside its range?)")
+
+    def _iterate(self, terms: Terms, inputs: ValveInputs, ddp: BoxDdp, problem: TrackingProblem, x: Point,
+                 lam, mu) -> tuple[Point, bool]:
+        """One iLQR iteration from ``x``: backward pass, forward pass and line search. Returns the new
+        point and whether the inner loop has converged (nothing left to gain)."""
+        cfg = self.config
+        assert x.w is not None
+        policy = ddp.backward(terms.quadratic(x, lam, mu), x.w, self.damping)
+        if 0.0 <= -policy.expected <= cfg.cost_tolerance * max(x.cost, 1.0):
+            return x, True
+        ws = ddp.forward(policy, x.w, STEPS)
+        if float(np.max(np.abs(ws[0] - x.w))) <= cfg.step_tolerance:
+            return x, True
+        need = np.maximum(-ACCEPT * STEPS * policy.expected, 0.0)  # decrease each step length must achieve
+        full = self._point(terms, inputs, problem, ws[0], lam, mu)
+        if x.merit - full.merit >= need[0]:
+            self.damping = max(self.damping * DAMPING_DOWN, DAMPING_MIN)
+            # a step that gains next to nothing leaves the inner problem as solved as it needs to be
+            return full, x.merit - full.merit <= cfg.cost_tolerance * max(x.cost, 1.0)
+        # shorter steps, all in one batch (values only)
+        us = inputs.velocities(ws[1:])
+        qs = self._states(problem, us)
+        hs, _ = terms.outputs(qs[:, 1:], jacobian=False)
+        c_in, c_st = terms.constraints(us, qs)
+        merits = terms.cost(us, qs, hs) + terms.penalties(c_in, c_st, lam, mu)
+        ok = (x.merit - merits >= need[1:]) & (merits < x.merit)
+        if not ok.any():
+            # no step length achieves a decrease: damp harder and try again, unless damped out already
+            stuck = self.damping >= DAMPING_MAX
+            self.damping = min(self.damping * DAMPING_FAIL, DAMPING_MAX)
+            return x, stuck
+        self.damping = min(self.damping * DAMPING_UP, DAMPING_MAX)
+        return self._point(terms, inputs, problem, ws[1 + int(np.argmax(ok))], lam, mu), False
+
+    def _update(self, x: Point, lam, mu):
+        """Multiplier and penalty update after an outer iteration."""
+        cfg = self.config
+        lam = (np.maximum(lam[0] + mu[0] * x.c_in, 0.0), np.maximum(lam[1] + mu[1] * x.c_st, 0.0))
+        tol = cfg.constraint_tolerance
+        mu = tuple(np.where(c > tol, np.minimum(m * cfg.penalty_growth, cfg.penalty_max), m)
+                   for c, m in ((x.c_in, mu[0]), (x.c_st, mu[1])))
+        return lam, mu
