@@ -52,15 +52,13 @@ def test_commands_that_do_not_simulate_import_no_simulator_and_print_no_banner(v
     assert BANNER not in out and BANNER not in err
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the chosen plugins are imported for their Config models, and osqp_mpc.py (OsqpMpcConfig, "
-    "Status = osqp.SolverStatus at its top), the inspection plugins (cv2 at the top of dense.py, klt.py, ...) "
-    "and backends/sim/camera.py (cv2) import their solvers at module level: the plugin side has to move its "
-    "Config models to light modules or import the solvers where they are used"))
 @pytest.mark.parametrize("command", ["validate", "tree"])
 def test_commands_that_do_not_simulate_import_no_plugin_solver(validate_and_tree, command):
+    """The plugins' modules load for their Config models; their solvers and renderers come in on first use
+    (model/lazy.py), so a check of a file loads neither OpenCV, OSQP, KISS-ICP nor matplotlib."""
     _, modules, _, _ = validate_and_tree[command]
     assert not [m for m in PLUGIN_HEAVY if m in modules]
+    assert not [m for m in modules if m == "matplotlib" or m.startswith("matplotlib.")]
 
 
 def test_no_command_prints_the_pybullet_banner_not_even_one_that_simulates():

@@ -47,3 +47,32 @@ def test_soil_collected_on_the_bench_is_not_carried_down_the_face(machine, plann
 def test_a_pass_still_cutting_goes_on_down_the_face(machine, planner):
     tip = grading_pass(machine, planner, "everywhere")
     assert tip[:, 0].min() < 6.5  # over the crest, down the face, round the toe onto the floor
+
+
+def test_a_pass_that_must_end_at_once_gives_way_to_one_entered_nearer(machine):
+    """The map a slope30 mission (missions/landscapes/slope30.yaml) stalled on at its second base location:
+    14 cm of soil at the toe, the share within 10 cm over 81 % of its cells. The pass entered farthest out
+    starts on the batter beyond the share, out of the soil, and would pour its first shavings down it at
+    once, so it ends taking almost nothing; the planner answered that no grading pass reached the rest,
+    and normal digging found no cut. A pass entered nearer, below where that one would pour, grades it."""
+    from pathlib import Path
+
+    from earthcut.executive.mission import load_mission
+    from earthcut.model.work_share import polygon_contains, work_shares
+
+    root = Path(__file__).resolve().parents[1]
+    mission = load_mission(root / "missions" / "landscapes" / "slope30.yaml")
+    with np.load(root / "tests" / "data" / "slope30_grading_stall_map.npz") as data:
+        grid = GridSpec((float(data["origin"][0]), float(data["origin"][1])), float(data["cell"]),
+                        data["heights"].shape)
+        heights_map = HeightMap(grid, data["heights"].astype(float))
+    share = work_shares(mission.roi_polygon(), mission.base_poses(), float(machine.spec.bucket.width))[1]
+    region = lambda x, y: polygon_contains(share.polygon, np.asarray(x, float), np.asarray(y, float),  # noqa: E731
+                                           edge=1.0)
+    plan = ExcavationPlanner(mission.machine).plan_cycle(
+        heights_map, mission.spec.target, share.base, share.planes[0], mission.machine.mid_stroke(),
+        mission.dump_area(), kind=ProfileKind.TIP_GRADING, region=region)
+    assert plan.ok and plan.kind == ProfileKind.TIP_GRADING, plan.message
+    assert plan.expected_volume > 0.1
+    tip = plan.profile.tip[plan.profile.grading]
+    assert tip[:, 0].min() < 7.2  # into the soil left over the lowest metre of the face (r = 6.45-7.35 m)

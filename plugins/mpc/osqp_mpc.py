@@ -16,11 +16,11 @@ import time as _time
 from typing import ClassVar
 
 import numpy as np
-import osqp
 from numpy.typing import ArrayLike
 from pydantic import Field
 
 from earthcut.model.hydraulics import split_velocity
+from earthcut.model.lazy import lazy_module
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 
@@ -31,7 +31,7 @@ from .qp_layout import QpLayout
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
 from .warm_start import Prediction, Solution, WarmStarter, rollout
 
-Status = osqp.SolverStatus
+osqp = lazy_module("osqp")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 #: relative excess over a limit (flow, power, velocity) tolerated in the command of an early-stopped solve
 ACCEPT_LIMIT_EXCESS = 5e-3
@@ -186,15 +186,16 @@ class OsqpMpc(MpcPlugin):
                          step_ms=(_time.perf_counter() - start) * 1e3, **info)
 
     def _interpret(self, problem: TrackingProblem, solved, stop_args: dict, start: float) -> MpcResult:
+        status_of = osqp.SolverStatus
         info = solved.info
-        status = Status(info.status_val)
+        status = status_of(info.status_val)
         details = dict(solver_status=str(info.status), iterations=int(info.iter),
                        solve_ms=float(info.update_time + info.solve_time) * 1e3)
         z = np.asarray(solved.x, dtype=float)
-        if status in (Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
+        if status in (status_of.OSQP_PRIMAL_INFEASIBLE, status_of.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
             return self._fail(stop_args, start, MpcError.INFEASIBLE, f"QP infeasible ({info.status})", **details)
-        if status not in (Status.OSQP_SOLVED, Status.OSQP_SOLVED_INACCURATE, Status.OSQP_MAX_ITER_REACHED,
-                          Status.OSQP_TIME_LIMIT_REACHED) or not np.all(np.isfinite(z)):
+        if status not in (status_of.OSQP_SOLVED, status_of.OSQP_SOLVED_INACCURATE, status_of.OSQP_MAX_ITER_REACHED,
+                          status_of.OSQP_TIME_LIMIT_REACHED) or not np.all(np.isfinite(z)):
             return self._fail(stop_args, start, MpcError.SOLVER_FAILED, f"solver failed ({info.status})", **details)
         _, up, um = self.layout.split(z)
         # OSQP keeps each row only to eps: a slightly negative split part would add velocity
@@ -216,10 +217,10 @@ class OsqpMpc(MpcPlugin):
             command = np.clip(command, -problem.velocity_max, problem.velocity_max)
         if problem.constrained:
             command = self._guard_strokes(problem, command)
-        if status != Status.OSQP_SOLVED:
+        if status != status_of.OSQP_SOLVED:
             excess = self._command_excess(problem, command)
             if excess > 0.0:
-                code = MpcError.MAX_ITERATIONS if status == Status.OSQP_MAX_ITER_REACHED else MpcError.SOLVER_FAILED
+                code = MpcError.MAX_ITERATIONS if status == status_of.OSQP_MAX_ITER_REACHED else MpcError.SOLVER_FAILED
                 return self._fail(stop_args, start, code,
                                   f"{info.status} after {info.iter} iterations with a command that breaks the "
                                   f"limits (excess {excess:.3g}); the next tick continues from it",

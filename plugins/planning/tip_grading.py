@@ -187,19 +187,47 @@ def _progress(plane: ExcavationPlane, config: PlannerConfig, envelope: FloatArra
     return float(np.clip(plane.current - np.maximum(envelope, done), 0.0, None).sum() * plane.dr * width)
 
 
+#: How far nearer than where a pass would pour the next one is entered [m].
+POUR_CLEARANCE = 0.2
+#: Passes tried after the first, each entered nearer than where the one before would pour.
+MAX_NEARER_PASSES = 2
+
+
 def plan_tip_grading(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, search: CutSearch,
                      r_near: float, r_far: float) -> ProfileAttempt:
-    """Tip-grading profile over the worked interval ``[r_near, r_far]``."""
+    """Tip-grading profile over the worked interval ``[r_near, r_far]``.
+
+    A pass ends where the bucket, out of the soil and turning down a face (below a crest, or the
+    batter beyond the share where a pass entered farthest out starts), would pour what it holds
+    (:func:`would_pour`). When that leaves it too little to be worth a cycle, the soil nearer gets a
+    pass of its own: the interval ends :data:`POUR_CLEARANCE` short of where it would pour and the
+    pass is planned again.
+    """
+    attempt, poured_at = _grading_pass(arm, plane, config, search, r_near, r_far)
+    for _ in range(MAX_NEARER_PASSES):
+        if attempt.profile is not None or attempt.reason != UNREACHABLE_REST or poured_at is None:
+            break
+        r_far = poured_at - POUR_CLEARANCE
+        if r_far - r_near < 3 * plane.dr:
+            break
+        attempt, poured_at = _grading_pass(arm, plane, config, search, r_near, r_far)
+    return attempt
+
+
+def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, search: CutSearch,
+                  r_near: float, r_far: float) -> tuple[ProfileAttempt, float | None]:
+    """One pass over ``[r_near, r_far]``, and the radius where it had to end lest the bucket pour (None: it did
+    not)."""
     capacity = arm.machine.bucket_capacity
     v_hi = config.fill_band[1] * capacity
     swing = plane.swing
     bins = np.flatnonzero((plane.r >= r_near) & (plane.r <= r_far))
     if bins.size < 3:
-        return ProfileAttempt(None, "worked interval too short for a grading pass")
+        return ProfileAttempt(None, "worked interval too short for a grading pass"), None
     excess = plane.current - plane.target
     todo = bins[excess[bins] > config.done_tolerance]
     if todo.size == 0:
-        return ProfileAttempt(None, "nothing above the target to grade")
+        return ProfileAttempt(None, "nothing above the target to grade"), None
     # the tip follows the target raised by the grading offset, kinks rounded (see :mod:`.grading_line`)
     line, line_travel = grading_line(plane, config.grading_offset, toe=config.toe_rounding)
     r, t, travel = plane.r[bins], line[bins], line_travel[bins]
@@ -240,9 +268,9 @@ def plan_tip_grading(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfi
         if best is not None and best[0] >= float(owed.sum() * plane.dr) - 1e-4:
             break  # this pass takes everything that is left
     if best is None:
-        return ProfileAttempt(None, "no constant-cutting-angle pass along the target is feasible")
+        return ProfileAttempt(None, "no constant-cutting-angle pass along the target is feasible"), None
     if best[0] * arm.width < MIN_PROGRESS:
-        return ProfileAttempt(None, UNREACHABLE_REST)
+        return ProfileAttempt(None, UNREACHABLE_REST), None
     _, _, alpha, path, n_ramp, pass_r = best
     path = np.concatenate([path[:n_ramp], through_bends(arm, plane, config, alpha, pass_r, path[n_ramp:], swing)])
     intended = arm.pose_of(path)
@@ -253,6 +281,7 @@ def plan_tip_grading(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfi
     over = np.flatnonzero(volumes > v_hi * 0.97)
     end = int(over[0]) if over.size else len(path)
     pours = np.flatnonzero(would_pour(arm, plane, path, tip, volumes, capacity, line_travel))
+    poured_at = float(tip[pours[0], 0]) if pours.size else None
     if pours.size and pours[0] > n_ramp + 2:
         # back to where the line is straight: the curl-out cannot start half-way round the crest
         heading = np.unwrap(line_travel[plane.bin_of(tip[:, 0])])
@@ -274,23 +303,23 @@ def plan_tip_grading(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfi
             volume = float(removed_area(plane.current, env, plane.dr) * arm.width)
             if volume <= v_hi:
                 if _progress(plane, config, env, arm.width) < MIN_PROGRESS:
-                    return ProfileAttempt(None, UNREACHABLE_REST)
+                    return ProfileAttempt(None, UNREACHABLE_REST), poured_at
                 return ProfileAttempt(DiggingProfile(ProfileKind.TIP_GRADING, q, tips, volume, env, 0, True,
                                                      float(volumes[k - 1]), grading=slice(n_ramp, k),
-                                                     cutting_angle=float(alpha)), "ok")
+                                                     cutting_angle=float(alpha)), "ok"), None
         goal = CutGoal(aim=float(volumes[k - 1]), v_lo=0.0, v_hi=v_hi, r_end=0.0, r_curl=0.0, floor_margin=0.0,
                        drag_bins=np.array([0]), excess=np.zeros(1), volume_guided=False)
         result = search.run(path[k - 1], goal, envelope=envelopes[k - 1], volume=float(volumes[k - 1]), curl=True,
                             budget=max(3 * config.dfs_budget, 50))
         if result.q is not None:
             if _progress(plane, config, result.envelope, arm.width) < MIN_PROGRESS:
-                return ProfileAttempt(None, UNREACHABLE_REST)
+                return ProfileAttempt(None, UNREACHABLE_REST), poured_at
             q = np.concatenate([path[:k - 1], result.q])
             q[:, 0] = swing
             tips = np.concatenate([tip[:k - 1], result.tip])
             return ProfileAttempt(DiggingProfile(ProfileKind.TIP_GRADING, q, tips, result.volume, result.envelope,
                                                  result.expansions, True, float(volumes[k - 1]),
-                                                 grading=slice(n_ramp, k), cutting_angle=float(alpha)), "ok")
+                                                 grading=slice(n_ramp, k), cutting_angle=float(alpha)), "ok"), None
         reason = result.reason
-    return ProfileAttempt(None, f"no curl-out after the grading pass: {reason}")
+    return ProfileAttempt(None, f"no curl-out after the grading pass: {reason}"), None
 
