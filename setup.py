@@ -18,7 +18,8 @@ for root in ROOTS:
 setup(
     packages=packages,
     package_dir=package_dir,
-    package_data={"earthcut.missions": ["*.yaml", "machines/*.yaml", "terrain/*", "landscapes/*.yaml"],
+    package_data={"earthcut.missions": ["*.yaml", "machines/*.yaml", "terrain/*", "landscapes/*.yaml",
+                                        "sweeps/*.yaml"],
                   "earthcut.backends.can": ["*.dbc", "data/*.json"]},
     include_package_data=True,
 )

@@ -112,6 +112,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", type=int, metavar="N",
                    help="levels of the tree to show, the root being 1 (default: 4 in the summary, all with --at)")
 
+    p = sub.add_parser("sweep", help="run many missions with values varied along axes (seeds, soils, plugins, "
+                                     "terrain) as Ray tasks; write results.csv, summary.md and plots (docs/sweeps.md)")
+    p.add_argument("sweep", metavar="SWEEP", help="a sweep file (YAML)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: runs/sweeps/<sweep name>)")
+    p.add_argument("--address", metavar="ADDR", help="the Ray cluster to run on (default: start Ray here)")
+    p.add_argument("--workers", type=int, metavar="N", help="at most N runs at a time (default: one per core)")
+    p.add_argument("--resume", action="store_true", help="skip the runs whose folder holds a finished report")
+
     p = sub.add_parser("bench", help="run the benchmarks under bench/ and print their figures")
     p.add_argument("names", nargs="*", metavar="NAME", help="benchmark modules (default: all)")
     p.add_argument("--json", action="store_true", help='print one JSON object {"<component>.<figure>": value}')
@@ -328,6 +336,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return run_mission(args.mission, backend_name=args.backend, out=out, seed=args.seed,
                        allow_unbuilt=args.allow_unbuilt, emulate=emulate, time_scale=args.time_scale,
                        run_log=not args.no_log)
+
+
+# ----------------------------------------------------------------------------- sweep
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep.command import sweep_command  # noqa: PLC0415 - Ray only for this command
+
+    return sweep_command(args.sweep, args.out, address=args.address, workers=args.workers, resume=args.resume)
 
 
 # ----------------------------------------------------------------------------- emulate

@@ -18,7 +18,7 @@ from earthcut.executive.tree import build_tree, tree_document
 jsonschema = pytest.importorskip("jsonschema")
 
 ROOT = Path(__file__).resolve().parents[1]
-MISSIONS = sorted(p for p in (ROOT / "missions").rglob("*.yaml") if "machines" not in p.parts)
+MISSIONS = sorted(p for p in (ROOT / "missions").rglob("*.yaml") if not {"machines", "sweeps"} & set(p.parts))
 QUICK = yaml.safe_load((ROOT / "missions" / "quick.yaml").read_text())
 
 
