@@ -36,6 +36,7 @@ from .ilqr.config import IlqrAlConfig
 from .ilqr.solver import AlIlqr, Iterate, Outcome, SolveFailed, shift
 from .problem import ProblemBuilder, TrackingProblem
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
+from .tick_inputs import Unusable, check_tick
 
 
 class IlqrAlMpc(MpcPlugin):
@@ -61,16 +62,6 @@ class IlqrAlMpc(MpcPlugin):
         self._plan = None
         self.solver.damping = self.config.damping_initial
 
-    def _start_velocity(self, time: float, q_rate: ArrayLike | None) -> np.ndarray | None:
-        """The actuators' velocities: as given, else the last plan's (zero without one); None if unusable."""
-        if q_rate is not None:
-            v0 = np.asarray(q_rate, dtype=float)
-            return v0 if v0.shape == (4,) and np.all(np.isfinite(v0)) else None
-        plan = self._plan
-        if plan is not None and plan.times[0] <= time <= plan.times[-1]:
-            return plan.velocity_at(time)
-        return np.zeros(4)
-
     def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
              t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
         start = _time.perf_counter()
@@ -79,19 +70,10 @@ class IlqrAlMpc(MpcPlugin):
         stop_args = dict(time=float(time) if np.isfinite(time) else 0.0, q=q0, dt=cfg.dt, steps=cfg.steps,
                          hold=cfg.tick)
         try:
-            p = np.asarray(pressures, dtype=float)
-            if q0.shape != (4,) or p.shape != (4, 2) or not (np.all(np.isfinite(q0)) and np.all(np.isfinite(p))
-                                                             and np.isfinite(time)):
-                return self._fail(stop_args, start, MpcError.INVALID_STATE,
-                                  f"measured state unusable: q {np.shape(q0)}, pressures {np.shape(p)}, "
-                                  f"time {time} (need (4,) and (4, 2), all finite)")
-            v0 = self._start_velocity(float(time), q_rate)
-            if v0 is None:
-                return self._fail(stop_args, start, MpcError.INVALID_STATE,
-                                  f"measured actuator velocities unusable: {np.shape(q_rate)} (need (4,), finite)")
-            if not (np.isfinite(t_ref) and np.all(np.isfinite(reference.q)) and np.all(np.isfinite(reference.t))):
-                return self._fail(stop_args, start, MpcError.INVALID_REFERENCE,
-                                  "reference trajectory or its time is not finite")
+            checked = check_tick(time, q0, pressures, reference, t_ref, q_rate, self._plan)
+            if isinstance(checked, Unusable):
+                return self._fail(stop_args, start, checked.code, checked.reason)
+            p, v0 = checked.pressures, checked.v0
             times = self.builder.time_grid(float(time))
             problem = self.builder.build(times, q0, p, reference, float(t_ref), None, v0)
             return self._solve(problem, shift(self._previous, times), stop_args, start)

@@ -29,6 +29,7 @@ from .base import MpcConfig, MpcPlugin
 from .problem import ProblemBuilder, TrackingProblem
 from .qp_layout import QpLayout
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
+from .tick_inputs import Unusable, check_tick
 from .warm_start import Prediction, Solution, WarmStarter, rollout
 
 osqp = lazy_module("osqp")  # imported on first use: a mission check never loads it (model/lazy.py)
@@ -94,19 +95,6 @@ class OsqpMpc(MpcPlugin):
         self._previous = None
         self._plan = None
 
-    def _start_velocity(self, time: float, q_rate: ArrayLike | None) -> np.ndarray | None:
-        """The actuators' velocities at ``time``: as given, else the last plan's (zeros without one).
-
-        None when given but unusable (wrong shape, not finite).
-        """
-        if q_rate is not None:
-            v0 = np.asarray(q_rate, dtype=float)
-            return v0 if v0.shape == (4,) and np.all(np.isfinite(v0)) else None
-        plan = self._plan
-        if plan is not None and plan.times[0] <= time <= plan.times[-1]:
-            return plan.velocity_at(time)
-        return np.zeros(4)
-
     def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
              t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
         start = _time.perf_counter()
@@ -115,19 +103,10 @@ class OsqpMpc(MpcPlugin):
         stop_args = dict(time=float(time) if np.isfinite(time) else 0.0, q=q0, dt=cfg.dt, steps=cfg.steps,
                          hold=cfg.tick)
         try:
-            p = np.asarray(pressures, dtype=float)
-            if q0.shape != (4,) or p.shape != (4, 2) or not (np.all(np.isfinite(q0)) and np.all(np.isfinite(p))
-                                                             and np.isfinite(time)):
-                return self._fail(stop_args, start, MpcError.INVALID_STATE,
-                                  f"measured state unusable: q {np.shape(q0)}, pressures {np.shape(p)}, "
-                                  f"time {time} (need (4,) and (4, 2), all finite)")
-            v0 = self._start_velocity(float(time), q_rate)
-            if v0 is None:
-                return self._fail(stop_args, start, MpcError.INVALID_STATE,
-                                  f"measured actuator velocities unusable: {np.shape(q_rate)} (need (4,), finite)")
-            if not (np.isfinite(t_ref) and np.all(np.isfinite(reference.q)) and np.all(np.isfinite(reference.t))):
-                return self._fail(stop_args, start, MpcError.INVALID_REFERENCE,
-                                  "reference trajectory or its time is not finite")
+            checked = check_tick(time, q0, pressures, reference, t_ref, q_rate, self._plan)
+            if isinstance(checked, Unusable):
+                return self._fail(stop_args, start, checked.code, checked.reason)
+            p, v0 = checked.pressures, checked.v0
             times = self.builder.time_grid(float(time))
             v0 = np.clip(v0, -self.builder.velocity_max, self.builder.velocity_max)
             prediction = self.warm.predict(self._previous, times, q0, v0)
