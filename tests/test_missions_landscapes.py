@@ -165,7 +165,7 @@ def test_the_ground_stands_above_the_target_over_every_roi():
 # ----------------------------------------------------------------------------- end to end (slow)
 
 #: ``flat`` (the quick subset) as measured (seed 0, shared 2-core VM, docs/results.md): success in 9 cycles,
-#: mean 2.0 cm, p95 2.4 cm, 100 % within 10 cm, power 0.61 and flow 0.95 of the limits: every goal met.
+#: mean 2.3 cm, p95 3.8 cm, 100 % within 10 cm, power 0.59 and flow 0.91 of the limits: every goal met.
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,8 @@
 # Paper Fig. 9 (d), flat ground: lower uneven level ground (5 cm bumps at 1.5 m) by 0.3 m to a level
 # formation over a 2.5 m x 2 m ROI — the paper's fourth inspection scenario, made by digging.
 #
-# Two base locations side by side, 1.1 m apart, the target's toe 6.5 m in front of their swing axes
-# (the paper's layout, as in slope45.yaml); the machine stands on the uneven ground itself. Soil: loam.
+# One base location (on level ground the planes fanning out from it meet no face obliquely, so the lanes of
+# the face missions buy nothing); the machine stands on the uneven ground itself. Soil: loam.
 name: flat
 description: "Fig. 9 (d): uneven level ground lowered 0.3 m to a level formation (loam)"
 
@@ -31,11 +31,10 @@ tolerances:
   fraction: 0.98
   inspection: {max_mean_abs_error: 0.10, max_error_std: 0.08, min_coverage: 0.9}
 
-base_locations:                 # side by side, 1.1 m apart, straight at the face (slope45.yaml's layout)
-  - {x: -0.5, y: -0.55}
-  - {x: -0.5, y: 0.55}
+base_locations:                 # one: level ground has no face for the planes to cross obliquely
+  - {x: 0.0, y: 0.0}
 
-dump_site: {x: 2.5, y: -6.0, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
+dump_site: {x: 2.5, y: -5.5, radius: 2.3, release_height: 1.5}   # on the level ground beside the machine
 
 inspection: {swing_range: 60, boom_angle: 30, stereo_pairs: 12}
 
