@@ -18,6 +18,11 @@ pumps' flow), as ``mpc.<method>_<figure>`` and ``mpc.power_limited.<method>_<fig
 with figures ``step_median_ms``, ``step_p99_ms``, ``max_violation_ratio`` (flow or power
 the opened valves demand in the plant over the limit) and ``tracking_rmse_m`` (RMS distance
 of the plant's bucket tip from the reference's over the run).
+
+The reference formulation, the ``cvxpy`` plugin (the same problem set up anew in cvxpy each
+tick and solved by Clarabel), runs the first ``CVXPY_TICKS`` ticks of the same closed loop:
+``mpc.cvxpy_step_median_ms``, and ``mpc.osqp_speedup``, its median tick time over the
+``osqp`` plugin's on those same ticks in the same run.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from earthcut.model.trajectory import Trajectory
 from earthcut.plugins.mpc import scenarios
 from earthcut.model.units import BAR
 from earthcut.plugins.mpc.baseline import UnconstrainedTracker
+from earthcut.plugins.mpc.cvxpy_mpc import CvxpyMpc
 from earthcut.plugins.mpc.ilqr_al import IlqrAlMpc
 from earthcut.plugins.mpc.osqp_mpc import OsqpMpc
 from earthcut.plugins.mpc.plant import LoadProfile, RunLog, closed_loop
@@ -42,6 +48,8 @@ from earthcut.plugins.mpc.plant import LoadProfile, RunLog, closed_loop
 STEPS = 300
 #: ticks after which the solver counts as warm (steady state)
 WARM_TICKS = 10
+#: ticks of the (slow) cvxpy reference formulation's closed loop
+CVXPY_TICKS = 40
 
 
 def _figures(prefix: str, log: RunLog) -> dict[str, float]:
@@ -142,6 +150,12 @@ def run(quick: bool = False) -> dict[str, float]:
         "osqp": closed_loop(mpc, reference, heavy, steps),
         "unconstrained": closed_loop(UnconstrainedTracker(machine), reference, heavy, steps),
     }))
+    cvxpy_ticks = CVXPY_TICKS // 2 if quick else CVXPY_TICKS
+    cvxpy_log = closed_loop(CvxpyMpc(machine), reference, load, cvxpy_ticks)
+    osqp_same = closed_loop(mpc, reference, load, cvxpy_ticks)
+    figures["mpc.cvxpy_step_median_ms"] = float(np.median(cvxpy_log.step_ms))
+    figures["mpc.cvxpy_failed_ticks"] = float(np.count_nonzero(~cvxpy_log.ok))
+    figures["mpc.osqp_speedup"] = figures["mpc.cvxpy_step_median_ms"] / float(np.median(osqp_same.step_ms))
     figures["mpc.sim_swing_overshoot_deg"] = sim_swing_overshoot(machine)
     figures["mpc.integrator.sim_swing_overshoot_deg"] = sim_swing_overshoot(machine, actuator_dynamics=False)
     return figures

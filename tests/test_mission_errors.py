@@ -85,7 +85,7 @@ def test_unknown_key_gets_a_did_you_mean(capsys):
 def test_unknown_plugin_lists_the_installed_ones(capsys):
     rc, _, err = validate(capsys, DATA / "unknown_plugin_no_match.yaml")
     assert rc == 2
-    assert "unknown mpc plugin 'ipopt'; installed: ilqr_al, osqp, unconstrained" in err
+    assert "unknown mpc plugin 'ipopt'; installed: cvxpy, ilqr_al, osqp, unconstrained" in err
 
 
 def test_a_machine_file_mistake_is_located_in_the_machine_file(capsys):

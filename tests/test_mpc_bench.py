@@ -7,7 +7,8 @@ import math
 from earthcut import bench
 
 FIGURES = ("mpc.step_median_ms", "mpc.step_p99_steady_ms", "mpc.step_p99_ms", "mpc.iterations_median",
-           "mpc.max_violation_ratio", "mpc.baseline_max_violation_ratio")
+           "mpc.max_violation_ratio", "mpc.baseline_max_violation_ratio", "mpc.cvxpy_step_median_ms",
+           "mpc.osqp_speedup")
 
 
 def test_mpc_bench_figures():
@@ -21,3 +22,4 @@ def test_mpc_bench_figures():
     assert figures["mpc.failed_ticks"] == 0.0
     assert 0 < figures["mpc.step_median_ms"] <= figures["mpc.step_p99_ms"]
     assert figures["mpc.iterations_median"] >= 1
+    assert figures["mpc.cvxpy_failed_ticks"] == 0.0 and figures["mpc.osqp_speedup"] > 1.0

@@ -1,86 +1,57 @@
-"""The OSQP build solves the same QP as an independent cvxpy formulation of the tracking problem.
+"""The OSQP build solves the same QP as the ``cvxpy`` plugin's readable formulation of the tracking problem.
 
-The cvxpy problem is written from the physics (hydraulic areas and power
-coefficients from the machine model, the valve lag and swing acceleration from the
-machine file, the tip Jacobian from the kinematics at the problem's linearisation
-states) in absolute coordinates with plain constraints,
-and solved with Clarabel — sharing none of the OSQP build's index maps, deviation
-coordinates or row scaling. Both must give the same optimal inputs.
+The cvxpy problem (:func:`earthcut.plugins.mpc.cvxpy_mpc.formulate`) is written in
+plain constraints on named variables and solved with Clarabel at tight tolerances —
+sharing none of the OSQP build's index maps, slot layout or row scaling. Both must give
+the same optimal inputs. The problem data they share (tip Jacobian and outputs at the
+linearisation states, power coefficients at the measured pressures, the valve lag) is
+checked here against the machine model directly.
 """
 
 from __future__ import annotations
 
-import warnings
-
-import cvxpy as cp
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from earthcut.plugins.mpc import scenarios
 from earthcut.plugins.mpc.baseline import UnconstrainedTracker
+from earthcut.plugins.mpc.cvxpy_mpc import CvxpyMpc
 from earthcut.plugins.mpc.osqp_mpc import OsqpMpc
 from earthcut.plugins.mpc.plant import KinematicPlant
 from earthcut.plugins.mpc.result import LocalTrajectory
 from earthcut.plugins.mpc.warm_start import rollout
 
 TIGHT = dict(eps_abs=1e-7, eps_rel=1e-7, max_iter=200_000, check_termination=25, scaling=10)
+CLARABEL_TIGHT = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, max_iter=500)
+
+
+def check_problem_data(machine, problem, pressures, cost_space: str) -> None:
+    """The problem's data as the machine model gives it (what the cvxpy formulation takes on trust)."""
+    kin, hyd = machine.kinematics, machine.hydraulics
+    h = np.diff(problem.times)
+    a = 1.0 - np.exp(-h / hyd.time_constant)
+    assert np.allclose(problem.lag, a) and np.allclose(problem.lead, h / a - hyd.time_constant)
+    plus, minus = hyd.power_coefficients(pressures)
+    assert np.allclose(problem.power_plus, plus) and np.allclose(problem.power_minus, minus)
+    if cost_space == "tip":
+        tip, jac = kin.tip_jacobian(problem.q_lin)
+        assert np.allclose(problem.jac, jac, atol=1e-9)
+        assert np.allclose(problem.h_lin, np.column_stack([tip, kin.planar(problem.q_lin).bucket_angle]))
+        pose = kin.planar(problem.q_ref)
+        assert np.allclose(problem.h_ref, np.column_stack([kin.plane_to_site(problem.q_ref[:, 0], pose.tip),
+                                                           pose.bucket_angle]))
+    else:
+        assert np.allclose(problem.jac, np.eye(4)) and np.allclose(problem.h_lin, problem.q_lin)
 
 
 def reference_inputs(machine, problem, pressures, cost_space: str) -> np.ndarray:
-    """Optimal inputs (N, 4) of the tracking QP, formulated in cvxpy from the machine model."""
-    kin, hyd = machine.kinematics, machine.hydraulics
-    n = problem.steps
-    h = np.diff(problem.times)
-    x = cp.Variable((n + 1, 4))
-    up = cp.Variable((n, 4), nonneg=True)
-    um = cp.Variable((n, 4), nonneg=True)
-    # the valve lag: velocity u_k at the end of step k, u_{-1} the start's; the exact first-order lag
-    # moves c u_k + (h - c) u_{k-1} over the step, c = h / a - tau, a = 1 - exp(-h / tau)
-    tau = hyd.time_constant
-    a = 1.0 - np.exp(-h / tau)
-    c = h / a - tau
-    u = up - um
-    previous = cp.vstack([problem.v0[None, :], u[:-1]])
-    constraints = [x[0] == problem.q0,
-                   x[1:] == x[:-1] + cp.multiply(c[:, None], u) + cp.multiply((h - c)[:, None], previous)]
-    if problem.constrained:
-        # the valve references stay within the velocity limits; the swing accelerates at <= 30 deg/s^2
-        accel = np.radians(machine.spec.swing.max_acceleration)
-        constraints += [cp.abs(u[:, 0] - previous[:, 0]) <= accel * h,
-                        cp.abs(u[:, 1:] - cp.multiply((1 - a)[:, None], previous[:, 1:]))
-                        <= np.outer(a, hyd.velocity_max[1:])]
-    if problem.constrained:
-        plus, minus = hyd.power_coefficients(pressures)
-        constraints += [
-            up @ hyd.extend_area + um @ hyd.retract_area <= hyd.pump_flow_max,
-            up @ plus + um @ minus <= hyd.power_max,
-            up <= hyd.velocity_max, um <= hyd.velocity_max,
-            x[1:, 1:] >= problem.stroke_lo, x[1:, 1:] <= problem.stroke_hi,
-        ]
-    # tracking error e_k = h(q_lin) + J (x - q_lin) - h(q_ref), weighted per step and output
-    if cost_space == "tip":
-        tip, jac = kin.tip_jacobian(problem.q_lin)
-        h_lin = np.column_stack([tip, kin.planar(problem.q_lin).bucket_angle])
-        pose = kin.planar(problem.q_ref)
-        h_ref = np.column_stack([kin.plane_to_site(problem.q_ref[:, 0], pose.tip), pose.bucket_angle])
-    else:
-        jac = np.broadcast_to(np.eye(4), (n + 1, 4, 4))
-        h_lin, h_ref = problem.q_lin, problem.q_ref
-    big_j = sp.block_diag(list(jac), format="csr")
-    offset = (h_lin - np.einsum("kij,kj->ki", jac, problem.q_lin) - h_ref).ravel()
-    error = big_j @ cp.vec(x, order="C") + offset
-    weight = np.sqrt(np.outer(problem.step_weight, problem.output_weight)).ravel()
-    reg = np.sqrt(np.outer(problem.step_weight, problem.config_weight))
-    r = problem.input_weight
-    cost = (cp.sum_squares(cp.multiply(weight, error)) + cp.sum_squares(cp.multiply(reg, x - problem.q_ref))
-            + cp.sum(cp.multiply(r, cp.square(up) + cp.square(um)))
-            - 2 * cp.sum(cp.multiply(r * problem.u_ref, up - um)))
-    with warnings.catch_warnings():  # cvxpy: "expressions that don't support CPP backend"
-        warnings.simplefilter("ignore", UserWarning)
-        cp.Problem(cp.Minimize(cost), constraints).solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10,
-                                                          tol_feas=1e-10, max_iter=500)
-    return up.value - um.value
+    """Optimal inputs (N, 4) of the tracking QP: the ``cvxpy`` plugin's formulation, solved tightly."""
+    check_problem_data(machine, problem, pressures, cost_space)
+    plugin = CvxpyMpc(machine, CvxpyMpc.Config(cost_space=cost_space, solver="CLARABEL",
+                                               solver_options=CLARABEL_TIGHT))
+    result = plugin.solve(problem)
+    assert result.ok and result.solver_status == "optimal", result.reason
+    return result.trajectory.u
 
 
 def tick_after(machine, plugin, reference, load, ticks: int, q0=None):

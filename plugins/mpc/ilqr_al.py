@@ -25,21 +25,20 @@ from __future__ import annotations
 import time as _time
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from earthcut.model.hydraulics import split_velocity
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 
-from .base import MpcPlugin
+from .checked_tick import CheckedTickMpc
 from .ilqr.config import IlqrAlConfig
 from .ilqr.solver import AlIlqr, Iterate, Outcome, SolveFailed, shift
 from .problem import ProblemBuilder, TrackingProblem
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
-from .tick_inputs import Unusable, check_tick
+from .tick_inputs import TickInputs
 
 
-class IlqrAlMpc(MpcPlugin):
+class IlqrAlMpc(CheckedTickMpc):
     """Constrained tracking MPC by iLQR with an augmented Lagrangian (the paper's method)."""
 
     name = "ilqr_al"
@@ -62,23 +61,10 @@ class IlqrAlMpc(MpcPlugin):
         self._plan = None
         self.solver.damping = self.config.damping_initial
 
-    def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
-             t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
-        start = _time.perf_counter()
-        cfg = self.config
-        q0 = np.asarray(q_measured, dtype=float)
-        stop_args = dict(time=float(time) if np.isfinite(time) else 0.0, q=q0, dt=cfg.dt, steps=cfg.steps,
-                         hold=cfg.tick)
-        try:
-            checked = check_tick(time, q0, pressures, reference, t_ref, q_rate, self._plan)
-            if isinstance(checked, Unusable):
-                return self._fail(stop_args, start, checked.code, checked.reason)
-            p, v0 = checked.pressures, checked.v0
-            times = self.builder.time_grid(float(time))
-            problem = self.builder.build(times, q0, p, reference, float(t_ref), None, v0)
-            return self._solve(problem, shift(self._previous, times), stop_args, start)
-        except Exception as exc:  # a tick must never take the executive down
-            return self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
+    def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,
+              stop_args: dict, start: float) -> MpcResult:
+        problem = self.builder.build(times, inputs.q0, inputs.pressures, reference, t_ref, None, inputs.v0)
+        return self._solve(problem, shift(self._previous, times), stop_args, start)
 
     def solve(self, problem: TrackingProblem, start: Iterate | None = None) -> MpcResult:
         """Solve a prepared problem, from ``start`` or cold; keeps the solution for the next tick."""

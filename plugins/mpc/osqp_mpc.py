@@ -16,7 +16,6 @@ import time as _time
 from typing import ClassVar
 
 import numpy as np
-from numpy.typing import ArrayLike
 from pydantic import Field
 
 from earthcut.model.hydraulics import split_velocity
@@ -25,11 +24,12 @@ from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 
 from .assembly import QpAssembler, QpValues
-from .base import MpcConfig, MpcPlugin
+from .base import MpcConfig
+from .checked_tick import CheckedTickMpc
 from .problem import ProblemBuilder, TrackingProblem
 from .qp_layout import QpLayout
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
-from .tick_inputs import Unusable, check_tick
+from .tick_inputs import TickInputs
 from .warm_start import Prediction, Solution, WarmStarter, rollout
 
 osqp = lazy_module("osqp")  # imported on first use: a mission check never loads it (model/lazy.py)
@@ -53,7 +53,7 @@ class OsqpMpcConfig(MpcConfig):
                                               "each pass costs about as much as the refactorisation")
 
 
-class OsqpMpc(MpcPlugin):
+class OsqpMpc(CheckedTickMpc):
     """Constrained tracking MPC: flow, power, stroke and velocity limits at every step."""
 
     name = "osqp"
@@ -95,26 +95,13 @@ class OsqpMpc(MpcPlugin):
         self._previous = None
         self._plan = None
 
-    def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
-             t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
-        start = _time.perf_counter()
-        cfg = self.config
-        q0 = np.asarray(q_measured, dtype=float)
-        stop_args = dict(time=float(time) if np.isfinite(time) else 0.0, q=q0, dt=cfg.dt, steps=cfg.steps,
-                         hold=cfg.tick)
-        try:
-            checked = check_tick(time, q0, pressures, reference, t_ref, q_rate, self._plan)
-            if isinstance(checked, Unusable):
-                return self._fail(stop_args, start, checked.code, checked.reason)
-            p, v0 = checked.pressures, checked.v0
-            times = self.builder.time_grid(float(time))
-            v0 = np.clip(v0, -self.builder.velocity_max, self.builder.velocity_max)
-            prediction = self.warm.predict(self._previous, times, q0, v0)
-            problem = self.builder.build(times, q0, p, reference, float(t_ref),
-                                         prediction.q_lin if prediction is not None else None, v0)
-            return self._solve(problem, prediction, stop_args, start)
-        except Exception as exc:  # a tick must never take the executive down
-            return self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
+    def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,
+              stop_args: dict, start: float) -> MpcResult:
+        q0, v0 = inputs.q0, np.clip(inputs.v0, -self.builder.velocity_max, self.builder.velocity_max)
+        prediction = self.warm.predict(self._previous, times, q0, v0)
+        problem = self.builder.build(times, q0, inputs.pressures, reference, t_ref,
+                                     prediction.q_lin if prediction is not None else None, v0)
+        return self._solve(problem, prediction, stop_args, start)
 
     def solve(self, problem: TrackingProblem, prediction: Prediction | None = None) -> MpcResult:
         """Solve a prepared problem (e.g. another instance's ``last_problem``), warm-started from

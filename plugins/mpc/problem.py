@@ -39,8 +39,8 @@ the velocities: the pump saturates what the opened valves demand, and that is th
 lagged reference), stroke bounds on the cylinder states (relaxed to a guaranteed
 recovery path when the start is outside a stroke or too fast to stop inside it,
 so the problem stays feasible), velocity bounds and the ramp rows. The reference is clipped to the strokes before it is
-tracked (a reference beyond a stroke is followed up to the stroke end). Both the
-OSQP build and the cvxpy reference in the tests consume a :class:`TrackingProblem`.
+tracked (a reference beyond a stroke is followed up to the stroke end). The
+OSQP build, the ``cvxpy`` plugin (the reference formulation) and ``ilqr_al`` consume a :class:`TrackingProblem`.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 A tick never raises (the executive must be able to stop the machine whatever the MPC got):
 unusable input is answered with the reason code and a sentence, which the plugin turns into a
-safe stop. Written once for the ``osqp`` and ``ilqr_al`` plugins.
+safe stop. Written once for the ``osqp``, ``ilqr_al`` and ``cvxpy`` plugins.
 """
 
 from __future__ import annotations

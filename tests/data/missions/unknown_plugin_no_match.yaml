@@ -17,4 +17,4 @@ plugins:
   planning: dfs_astar
   mpc: ipopt
 backend: {kind: sim}
-# expect: unknown_plugin_no_match.yaml:18:8: plugins.mpc: unknown mpc plugin 'ipopt'; installed: ilqr_al, osqp, unconstrained
+# expect: unknown_plugin_no_match.yaml:18:8: plugins.mpc: unknown mpc plugin 'ipopt'; installed: cvxpy, ilqr_al, osqp, unconstrained

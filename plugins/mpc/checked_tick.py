@@ -1,0 +1,56 @@
+"""``CheckedTickMpc``: the tick every constrained MPC plugin runs — check, build the grid, solve, never raise.
+
+``osqp``, ``ilqr_al`` and ``cvxpy`` differ in how they solve a tick, not in what comes before
+and around it: the measured state and the reference are checked (:func:`.tick_inputs.check_tick`),
+unusable input and any exception become a safe stop with a reason code (the executive must be
+able to stop the machine whatever the MPC got), and the step grid starts at the tick's time.
+A plugin implements :meth:`_tick` (the solve) and :meth:`_fail` (its safe stop, dropping what it
+keeps between ticks).
+"""
+
+from __future__ import annotations
+
+import abc
+import time as _time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from earthcut.model.trajectory import Trajectory
+
+from .base import MpcPlugin
+from .result import MpcError, MpcResult
+from .tick_inputs import TickInputs, Unusable, check_tick
+
+
+class CheckedTickMpc(MpcPlugin, abc.ABC):
+    """An MPC plugin whose :meth:`step` checks its inputs and turns every failure into a safe stop."""
+
+    _plan: Any  # the last tick's plan (a LocalTrajectory), the start velocity when none is measured
+    builder: Any  # the plugin's ProblemBuilder (its time grid)
+
+    def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
+             t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
+        start = _time.perf_counter()
+        cfg = self.config
+        q0 = np.asarray(q_measured, dtype=float)
+        stop_args = dict(time=float(time) if np.isfinite(time) else 0.0, q=q0, dt=cfg.dt, steps=cfg.steps,
+                         hold=cfg.tick)
+        try:
+            checked = check_tick(time, q0, pressures, reference, t_ref, q_rate, self._plan)
+            if isinstance(checked, Unusable):
+                return self._fail(stop_args, start, checked.code, checked.reason)
+            times = self.builder.time_grid(float(time))
+            return self._tick(times, checked, reference, float(t_ref), stop_args, start)
+        except Exception as exc:  # a tick must never take the executive down
+            return self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
+
+    @abc.abstractmethod
+    def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,
+              stop_args: dict, start: float) -> MpcResult:
+        """Solve the tick on its step grid ``times`` from the checked ``inputs``."""
+
+    @abc.abstractmethod
+    def _fail(self, stop_args: dict, start: float, code: MpcError, reason: str, **info: Any) -> MpcResult:
+        """A safe stop with ``code`` and ``reason``."""
