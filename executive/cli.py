@@ -282,7 +282,7 @@ def _cmd_tree(args: argparse.Namespace) -> int:
     built = build_tree(mission.tree, mission.context())
     fmt = args.format or default_style()
     if fmt == "dot":
-        sys.stdout.write(dot_tree(built.root))
+        sys.stdout.write(dot_tree(built.root, mission.name))
     elif fmt == "yaml":
         sys.stdout.write(tree_yaml(built.root))
     else:

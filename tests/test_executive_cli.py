@@ -344,3 +344,19 @@ def test_sim_demo_command_saves_height_maps(capsys, tmp_path):
     assert figures["volume_lowered_m3"] > 0.1  # the first cut happened
     assert {Path(p).name for p in figures["images"]} == {"before.png", "after.png", "difference.png"}
     assert all(Path(p).stat().st_size > 5000 for p in figures["images"])
+
+
+@pytest.mark.filterwarnings("ignore:'.*' deprecated:DeprecationWarning")  # pydot's parser on pyparsing 3
+def test_dot_names_the_graph_after_the_mission_and_marks_unbuilt_leaves(capsys, fakes, tmp_path):
+    import pydot
+
+    rc, out, _ = run_cli(capsys, "tree", str(mission_with_tree(tmp_path, UNBUILT_TREE)), "--format", "dot")
+    assert rc == 0
+    (graph,) = pydot.graph_from_dot_data(out)  # well-formed dot
+    assert graph.get_name().strip('"') == "quick"  # the mission's name
+    nodes = {n.get_label().strip('"').split("\\n")[0]: n for n in graph.get_nodes() if n.get_label()}
+    survey = nodes["Survey"]
+    assert "dashed" in survey.get("style") and "not built yet" in survey.get_label()
+    assert nodes["Mission"].get_shape() == "parallelogram" and "Parallel" in nodes["Mission"].get_label()
+    assert "dashed" not in (nodes["BackendHealthy?"].get("style") or "")
+    assert len(graph.get_edges()) == len(nodes) - 1  # a tree

@@ -87,6 +87,48 @@ def text_tree(root: Behaviour, style: str = "unicode") -> str:
     return "\n".join(lines) + "\n"
 
 
-def dot_tree(root: Behaviour) -> str:
-    """Graphviz dot source (py_trees' dot rendering)."""
-    return py_trees.display.dot_tree(root).to_string()
+#: Graphviz shape and fill per kind of node (py_trees' own colours), and for a leaf not built yet
+_DOT_STYLE = {
+    "parallel": ("parallelogram", "gold"), "sequence": ("box", "orange"), "selector": ("octagon", "cyan"),
+    "decorator": ("ellipse", "ghostwhite"), "leaf": ("ellipse", "gray"), "unbuilt": ("ellipse", "mistyrose"),
+}
+
+
+def _dot_kind(node: Behaviour) -> str:
+    if isinstance(node, Leaf):
+        return "leaf" if type(node).built() else "unbuilt"
+    for kind, cls in (("parallel", py_trees.composites.Parallel), ("decorator", py_trees.decorators.Decorator),
+                      ("sequence", py_trees.composites.Sequence), ("selector", py_trees.composites.Selector)):
+        if isinstance(node, cls):
+            return kind
+    return "leaf"
+
+
+def _dot_label(node: Behaviour) -> str:
+    """The node's text-tree line as a quoted dot label, one part a line (name, details, subtree, not built)."""
+    parts = describe_line(node).replace("  -- ", "\n").replace("  (", "\n(").replace("  [", "\n[").split("\n")
+    escaped = [part.replace("\\", "\\\\").replace('"', '\\"') for part in parts]
+    return '"' + "\\n".join(escaped) + '"'
+
+
+def dot_tree(root: Behaviour, name: str = "tree") -> str:
+    """Graphviz dot source of the tree, the graph named ``name`` (the mission's): every node labelled as the text
+    tree shows it (type, parameters, subtree), decorators drawn apart from the leaves, leaves not built yet
+    dashed and saying so."""
+    title = name.replace("\\", "\\\\").replace('"', '\\"')
+    lines = [f'digraph "{title}" {{', "  ordering=out;", '  node [fontname="Helvetica", fontsize=9, style=filled];']
+    ids: dict[int, str] = {}
+
+    def walk(node: Behaviour) -> None:
+        ids[id(node)] = node_id = f"n{len(ids)}"
+        kind = _dot_kind(node)
+        shape, fill = _DOT_STYLE[kind]
+        style = ', style="filled,dashed", color=red' if kind == "unbuilt" else ""
+        lines.append(f"  {node_id} [label={_dot_label(node)}, shape={shape}, fillcolor={fill}{style}];")
+        for child in node.children:
+            walk(child)
+            lines.append(f"  {node_id} -> {ids[id(child)]};")
+
+    walk(root)
+    lines.append("}")
+    return "\n".join(lines) + "\n"
