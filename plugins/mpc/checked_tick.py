@@ -5,7 +5,7 @@ and around it: the measured state and the reference are checked (:func:`.tick_in
 unusable input and any exception become a safe stop with a reason code (the executive must be
 able to stop the machine whatever the MPC got), and the step grid starts at the tick's time.
 A plugin implements :meth:`_tick` (the solve) and :meth:`_fail` (its safe stop, dropping what it
-keeps between ticks).
+keeps between ticks); :meth:`_guard_strokes` keeps the command it holds over the tick inside the strokes.
 """
 
 from __future__ import annotations
@@ -45,6 +45,25 @@ class CheckedTickMpc(MpcPlugin, abc.ABC):
             return self._tick(times, checked, reference, float(t_ref), stop_args, start)
         except Exception as exc:  # a tick must never take the executive down
             return self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
+
+    def _guard_strokes(self, problem: Any, command: np.ndarray) -> np.ndarray:
+        """Slow a cylinder whose held command would take its rest point ``q + tau v + tick u`` across a stroke end.
+
+        Through the valve lag tau, a cylinder at velocity ``v`` held at ``u`` for the tick ``T`` and then
+        stopped comes to rest at ``q + tau v + T u``, never beyond it on the way. The solvers keep the
+        stroke rows only to their tolerance (a few tenths of a millimetre), and the command held over the tick is
+        not the plan's per-step inputs: this keeps that rest point, hence the executed motion, inside. A
+        cylinder that would already coast outside is not sped farther out. Slowing one actuator only
+        lowers flow and power.
+        """
+        hold = self.config.tick
+        coast = problem.q0[1:] + problem.time_constant * problem.v0[1:]
+        lo = np.minimum(self.machine.length_min, coast)
+        hi = np.maximum(self.machine.length_max, coast)
+        end = np.clip(coast + hold * command[1:], lo, hi)
+        guarded = command.copy()
+        guarded[1:] = (end - coast) / hold
+        return guarded
 
     @abc.abstractmethod
     def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,

@@ -227,18 +227,6 @@ class CvxpyMpc(CheckedTickMpc):
         return safe_stop(**stop_args, code=code, reason=reason, step_ms=(_time.perf_counter() - start) * 1e3,
                          **info)
 
-    def _guard_strokes(self, problem: TrackingProblem, command: np.ndarray) -> np.ndarray:
-        """Slow a cylinder whose held command would take its rest point ``q + tau v + tick u`` across a stroke
-        end (as ``osqp`` does: the solver keeps the stroke rows only to its tolerance, and the held mean is not
-        the plan's per-step inputs). A cylinder already coasting outside is not sped farther out."""
-        hold = self.config.tick
-        coast = problem.q0[1:] + problem.time_constant * problem.v0[1:]
-        lo = np.minimum(self.machine.length_min, coast)
-        hi = np.maximum(self.machine.length_max, coast)
-        guarded = command.copy()
-        guarded[1:] = (np.clip(coast + hold * command[1:], lo, hi) - coast) / hold
-        return guarded
-
     def _command_excess(self, problem: TrackingProblem, command: np.ndarray) -> float:
         """How far an inaccurate solve's command (its valve opening at the tick's end, through the lag) breaks
         the velocity, flow or power limit beyond what ``osqp`` tolerates (0: it does not)."""

@@ -147,15 +147,3 @@ class IlqrAlMpc(CheckedTickMpc):
         limited = (opening / ratio - e * problem.v0) / (1.0 - e)
         return np.clip(limited, -problem.velocity_max, problem.velocity_max), ratio - 1.0
 
-    def _guard_strokes(self, problem: TrackingProblem, command: np.ndarray) -> np.ndarray:
-        """Slow a cylinder whose held command would take its rest point ``q + tau v + tick u`` across a
-        stroke end (as ``osqp`` does: the AL keeps the stroke rows only to its tolerance, and the held
-        mean is not the plan's per-step inputs). A cylinder already coasting outside is not sped out."""
-        hold = self.config.tick
-        coast = problem.q0[1:] + problem.time_constant * problem.v0[1:]
-        lo = np.minimum(self.machine.length_min, coast)
-        hi = np.maximum(self.machine.length_max, coast)
-        end = np.clip(coast + hold * command[1:], lo, hi)
-        guarded = command.copy()
-        guarded[1:] = (end - coast) / hold
-        return guarded

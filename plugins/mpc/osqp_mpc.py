@@ -200,26 +200,6 @@ class OsqpMpc(CheckedTickMpc):
                          hold=self.config.tick, flow_use=flow_use, power_use=power_use, notes=tuple(notes),
                          step_ms=(_time.perf_counter() - start) * 1e3, **details)
 
-    def _guard_strokes(self, problem: TrackingProblem, command):
-        """Slow a cylinder whose held command would take it across a stroke end.
-
-        Through the valve lag tau a cylinder at velocity ``v`` held at ``u`` for ``T``
-        and then stopped comes to rest at ``q + tau v + T u`` (``q + tau v``
-        integrates the input), and never goes beyond that point on the way. The
-        stroke rows hold only to OSQP's tolerance (a few tenths of a millimetre), and
-        the held mean is not the plan's per-step inputs: this keeps that rest point,
-        hence the executed motion, inside. A cylinder that would already coast
-        outside is not sped farther out. Slowing one actuator only lowers flow and power.
-        """
-        hold = self.config.tick
-        coast = problem.q0[1:] + problem.time_constant * problem.v0[1:]
-        lo = np.minimum(self.machine.length_min, coast)
-        hi = np.maximum(self.machine.length_max, coast)
-        end = np.clip(coast + hold * command[1:], lo, hi)
-        guarded = command.copy()
-        guarded[1:] = (end - coast) / hold
-        return guarded
-
     def _command_excess(self, problem: TrackingProblem, command) -> float:
         """How far the command of an early-stopped plan breaks a limit beyond what is tolerated (0: it does not).
 
