@@ -206,18 +206,22 @@ class WithinTolerance(_MapCondition):
         value = getattr(self._mission_tolerances(), "final_mean", None)
         return None if value is None else float(value)
 
-    def _judge(self, stats: ErrorStats, met: bool, what: str) -> bool:
+    def _nothing_more(self) -> str | None:
         share = current_share(self)
         index = share.index if share is not None else self.context.log.base_index
-        why = nothing_more_to_dig(self.context.log.cycles, index)
-        limit = self._mean_limit()
+        return nothing_more_to_dig(self.context.log.cycles, index)
+
+    def _judge(self, stats: ErrorStats, met: bool, what: str) -> bool:
         if not met:
+            why = self._nothing_more()
             if why is not None:  # what stays out of tolerance, the planner cannot take: say so
                 self.feedback_message += f"; {why}"
             return False
+        limit = self._mean_limit()
         if limit is None or stats.mean_abs <= limit:
             return True
         mean = f"mean |error| {stats.mean_abs * 100:.1f} cm (need {limit * 100:.1f} cm)"
+        why = self._nothing_more()
         if why is None:
             self.feedback_message += f"; {mean}"
             return False

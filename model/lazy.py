@@ -29,7 +29,9 @@ class LazyModule:
             raise AttributeError(attribute)
         if self._module is None:
             self._module = self._importer(self._name)
-        return getattr(self._module, attribute)
+        value = getattr(self._module, attribute)
+        setattr(self, attribute, value)  # found on the proxy from now on: __getattr__ runs once per name
+        return value
 
     def __repr__(self) -> str:
         state = "imported" if self._module is not None else "not imported yet"

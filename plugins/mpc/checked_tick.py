@@ -33,10 +33,8 @@ class CheckedTickMpc(MpcPlugin, abc.ABC):
     def step(self, time: float, q_measured: ArrayLike, pressures: ArrayLike, reference: Trajectory,
              t_ref: float, q_rate: ArrayLike | None = None) -> MpcResult:
         start = _time.perf_counter()
-        cfg = self.config
         q0 = np.asarray(q_measured, dtype=float)
-        stop_args = dict(time=float(time) if np.isfinite(time) else 0.0, q=q0, dt=cfg.dt, steps=cfg.steps,
-                         hold=cfg.tick)
+        stop_args = self._stop_args(float(time) if np.isfinite(time) else 0.0, q0)
         try:
             checked = check_tick(time, q0, pressures, reference, t_ref, q_rate, self._plan)
             if isinstance(checked, Unusable):
@@ -45,6 +43,11 @@ class CheckedTickMpc(MpcPlugin, abc.ABC):
             return self._tick(times, checked, reference, float(t_ref), stop_args, start)
         except Exception as exc:  # a tick must never take the executive down
             return self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
+
+    def _stop_args(self, time: float, q: np.ndarray) -> dict[str, Any]:
+        """What a safe stop at ``time`` from configuration ``q`` needs besides its reason (:func:`.result.safe_stop`)."""
+        cfg = self.config
+        return dict(time=time, q=q, dt=cfg.dt, steps=cfg.steps, hold=cfg.tick)
 
     def _guard_strokes(self, problem: Any, command: np.ndarray) -> np.ndarray:
         """Slow a cylinder whose held command would take its rest point ``q + tau v + tick u`` across a stroke end.

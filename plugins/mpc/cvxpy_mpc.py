@@ -144,8 +144,7 @@ class CvxpyMpc(CheckedTickMpc):
     def solve(self, problem: TrackingProblem) -> MpcResult:
         """Solve a prepared problem (e.g. another plugin's ``last_problem``); keeps the plan for the next tick."""
         start = _time.perf_counter()
-        stop_args = dict(time=problem.time, q=problem.q0, dt=self.config.dt, steps=self.config.steps,
-                         hold=self.config.tick)
+        stop_args = self._stop_args(problem.time, problem.q0)
         try:
             return self._solve(problem, stop_args, start)
         except Exception as exc:

@@ -69,8 +69,7 @@ class IlqrAlMpc(CheckedTickMpc):
     def solve(self, problem: TrackingProblem, start: Iterate | None = None) -> MpcResult:
         """Solve a prepared problem, from ``start`` or cold; keeps the solution for the next tick."""
         begin = _time.perf_counter()
-        stop_args = dict(time=problem.time, q=problem.q0, dt=self.config.dt, steps=self.config.steps,
-                         hold=self.config.tick)
+        stop_args = self._stop_args(problem.time, problem.q0)
         try:
             return self._solve(problem, start, stop_args, begin)
         except Exception as exc:

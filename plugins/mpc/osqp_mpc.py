@@ -107,8 +107,7 @@ class OsqpMpc(CheckedTickMpc):
         """Solve a prepared problem (e.g. another instance's ``last_problem``), warm-started from
         ``prediction`` or, without one, from the reference rates. Keeps the solution for the next tick."""
         start = _time.perf_counter()
-        stop_args = dict(time=problem.time, q=problem.q0, dt=self.config.dt, steps=self.config.steps,
-                         hold=self.config.tick)
+        stop_args = self._stop_args(problem.time, problem.q0)
         try:
             return self._solve(problem, prediction, stop_args, start)
         except Exception as exc:
