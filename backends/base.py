@@ -138,6 +138,20 @@ class Backend(abc.ABC):
     def faults(self) -> list[Fault]:
         """Faults raised since start, oldest first."""
 
+    # -- checkpoint and resume
+    def snapshot(self) -> bytes | None:
+        """The backend's state for a checkpoint, restored by :meth:`restore` to resume a mission.
+
+        ``None`` (the default): nothing to save — a real machine is its own state, and a
+        resumed mission finds it where it stopped. A simulator saves its whole world.
+        """
+        return None
+
+    def restore(self, data: bytes | None) -> None:
+        """Continue from :meth:`snapshot`'s bytes (called after construction, before :meth:`start`)."""
+        if data is not None:
+            raise NotImplementedError(f"backend {self.name!r} cannot restore a saved state")
+
     # -- evaluation
     def ground_truth(self) -> GroundTruth | None:
         """True terrain and state (simulators only)."""

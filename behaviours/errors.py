@@ -3,7 +3,8 @@
 A failing leaf puts the code and a sentence in its ``feedback_message`` and the
 mission log, so an operator and a script reading ``report.json`` see the same reason.
 Planner outcomes and MPC error codes keep their own numbers; these say which task
-step gave up.
+step gave up. ``PLUGIN_RAISED`` and ``PLUGIN_GARBAGE`` come from the one place leaves call
+plugins through (:func:`earthcut.behaviours.plugin_gate.guarded`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ class TaskError(enum.IntEnum):
     DUMP_AREA_FULL = 709  #: no place in the dump area takes another load (the planner's DUMP_AREA_FULL)
     OUTSIDE_STROKE = 710  #: a cylinder beyond its stroke
     BODY_IN_GROUND = 711  #: boom, stick or house below the mapped ground
+    HARD_GROUND = 712  #: the cut stalled at relief pressure with the edge still: ground the bucket cannot cut
     NO_CALIBRATION = 720  #: no calibration file and nominal extrinsics not allowed
     BAD_CALIBRATION = 721  #: the calibration file is missing or unreadable
     DRIVE_TIMEOUT = 730  #: the crawler did not arrive in time
@@ -31,6 +33,8 @@ class TaskError(enum.IntEnum):
     RECONSTRUCTION_FAILED = 741  #: the inspection plugin raised or reconstructed nothing of the ROI
     RECONSTRUCTION_TIMEOUT = 742  #: the inspection plugin did not answer within its time limit
     NO_SWEEP_SETTINGS = 743  #: the inspection sweep's parameters are set neither on the leaf nor in the mission
+    PLUGIN_RAISED = 750  #: a plugin raised an exception (its family, name and message in the text)
+    PLUGIN_GARBAGE = 751  #: a plugin answered with garbage: non-finite values, wrong shapes, the wrong type
 
     def tag(self) -> str:
         return f"[{self.value} {self.name}]"

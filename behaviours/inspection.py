@@ -44,7 +44,6 @@ from pydantic import Field
 from earthcut.model.frames import wrap_angle
 from earthcut.model.inspection_pose import camera_pose, inspection_configuration
 from earthcut.model.messages import MachineState, StereoPair
-from earthcut.model.trajectory import Trajectory
 from earthcut.model.units import degrees
 from earthcut.plugins.inspection.base import InspectionCapture, InspectionPlugin, PoseSigma, Reconstruction
 from earthcut.plugins.inspection.evaluation import InspectionStats, inspection_stats
@@ -54,6 +53,7 @@ from . import keys
 from .background import BackgroundJob, JobState
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
+from .plugin_gate import PluginFault
 from .reference_tracking import EndTolerance, ReferenceTracker, neutral
 from .state import current_share, estimated_state
 
@@ -247,14 +247,18 @@ class Inspect(Leaf):
         if len(self._pairs) < self.config.min_pairs:
             return self._fail(TaskError.TOO_FEW_PAIRS, f"the sweep captured {len(self._pairs)} stereo pairs, "
                                                        f"at least {self.config.min_pairs} are needed")
-        mapper = self.context.plugins.get("mapping")
-        prior = mapper.estimate() if mapper is not None else None
+        try:
+            prior = self.call_plugin("mapping", "estimate") if "mapping" in self.context.plugins else None
+        except PluginFault as fault:
+            return self._fail(fault.code, fault.text)
         c = self.config
         capture = InspectionCapture(pairs=tuple(self._pairs), roi=np.array(self._share.polygon), prior=prior,
                                     scans=tuple(self._scans),
                                     pose_sigma=PoseSigma(c.prior_rotation_sigma, c.prior_translation_sigma))
         plugin: InspectionPlugin = self.context.plugins["inspection"]  # type: ignore[assignment]
-        self._job = BackgroundJob("inspection", plugin.reconstruct, self.context.now(), capture=capture)
+        # through the plugin gate: a raise or a garbage reconstruction surfaces as a PluginFault at result()
+        self._job = BackgroundJob("inspection", self.guarded("inspection", "reconstruct", plugin), self.context.now(),
+                                  capture=capture)
         self._stage = "reconstruct"
         self.feedback_message = f"inspection {record.index}: reconstructing from {len(self._pairs)} stereo pairs"
         return Status.RUNNING
@@ -273,9 +277,9 @@ class Inspect(Leaf):
             return Status.RUNNING
         try:
             reconstruction = self._job.result()
-        except Exception as error:  # the plugin's failure ends this inspection, not the mission
+        except PluginFault as fault:  # this inspection fails with the table's code; the runner ends the mission
             self._job = None
-            return self._fail(TaskError.RECONSTRUCTION_FAILED, f"{type(error).__name__}: {error}")
+            return self._fail(TaskError.RECONSTRUCTION_FAILED, fault.text)
         self._job = None
         return self._judge(reconstruction)
 
@@ -289,11 +293,14 @@ class Inspect(Leaf):
         mapper = self.context.plugins.get("mapping")
         if mapper is not None:
             try:
-                record.info["map_cells_fused"] = float(mapper.fuse(reconstruction.height_map()))
-                self.write("elevation", mapper.estimate())
+                fused = self.guarded("mapping", "fuse", mapper, passthrough=(NotImplementedError,))
+                record.info["map_cells_fused"] = float(fused(reconstruction.height_map()))
+                self.write("elevation", self.call_plugin("mapping", "estimate"))
             except NotImplementedError as why:  # the verdict stands; re-digging then follows the LiDAR map
                 record.info["map_cells_fused"] = 0.0
                 record.reason = str(why)
+            except PluginFault as fault:  # the map is in doubt: the inspection fails, saying why
+                return self._fail(fault.code, fault.text)
         record.stats = stats.as_dict()
         record.timings = dict(reconstruction.timings)
         record.info = {**reconstruction.info, **record.info}

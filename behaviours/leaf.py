@@ -10,11 +10,14 @@ entry-point group. Its class says, for the tree builder and for people:
 * ``issue`` — for a leaf that is declared but not built yet, the issue that builds it.
   Such a leaf (:class:`Unbuilt`) FAILS on its first tick and says why: a tree that
   needs it can be shown and validated, never run as if it worked.
+
+Leaves call plugins through one gate (:mod:`.plugin_gate`): what goes wrong in a plugin
+becomes a FAILURE of the leaf that called it, with the plugin named, never a traceback.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -22,7 +25,10 @@ import py_trees
 from py_trees.common import Access, Status
 from pydantic import BaseModel, ConfigDict
 
+from earthcut.model.messages import Fault, FaultSeverity
+
 from .context import MissionContext
+from .plugin_gate import PluginFault, guarded
 
 
 @dataclass(frozen=True)
@@ -92,6 +98,44 @@ class Leaf(py_trees.behaviour.Behaviour):
 
     def write(self, port: str, value: Any) -> None:
         self.blackboard.set(self.ports[port], value, overwrite=True)
+
+    # ---------------------------------------------------------------- plugins
+
+    def call_plugin(self, family: str, method: str, *args: Any, **kwargs: Any) -> Any:
+        """``plugin.method(*args, **kwargs)`` of the context's ``family`` plugin, through :meth:`guarded`."""
+        return self.guarded(family, method)(*args, **kwargs)
+
+    def guarded(self, family: str, method: str, plugin: Any = None,
+                passthrough: tuple[type[BaseException], ...] = ()) -> Callable[..., Any]:
+        """The ``family`` plugin's ``method`` (or ``plugin``'s) through the gate (:func:`.plugin_gate.guarded`),
+        each fault also recorded in the mission log as a stopping fault for the runner."""
+        target = self.context.plugins[family] if plugin is None else plugin
+        return guarded(target, family, method, passthrough, on_fault=self._record_plugin_fault)
+
+    def _record_plugin_fault(self, fault: PluginFault) -> None:
+        try:
+            now = self.context.now()
+        except Exception:  # noqa: BLE001 - no clock (no backend bound): the fault is still recorded
+            now = float("nan")
+        self.context.log.faults.append(Fault(int(fault.code), f"{fault.family}:{fault.plugin}",
+                                             f"{self.name}: {fault.text}", now, FaultSeverity.STOP))
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        """py_trees' tick, with a :class:`PluginFault` that ``initialise`` or ``update`` let through turned into
+        FAILURE (its text as the feedback, :meth:`on_plugin_fault` for the leaf's own clean-up)."""
+        try:
+            yield from super().tick()
+            return
+        except PluginFault as caught:
+            fault = caught
+        self.feedback_message = fault.feedback()
+        self.on_plugin_fault(fault)
+        self.stop(Status.FAILURE)
+        self.status = Status.FAILURE
+        yield self
+
+    def on_plugin_fault(self, fault: PluginFault) -> None:
+        """What the leaf does when a plugin fault reaches :meth:`tick` (nothing by default)."""
 
 
 class Unbuilt(Leaf):

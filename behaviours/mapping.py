@@ -14,11 +14,11 @@ import numpy as np
 from py_trees.common import Status
 from pydantic import Field
 
-from earthcut.plugins.mapping.base import MappingPlugin
 from earthcut.plugins.mapping.results import ErrorStats
 
 from . import keys
 from .leaf import Leaf, LeafConfig, Port
+from .plugin_gate import PluginFault
 from .nothing_more import nothing_more_to_dig
 from .state import current_share, measured_state
 
@@ -42,6 +42,8 @@ class UpdateLandscape(Leaf):
     """
 
     summary = "LiDAR scans -> elevation map, every tick"
+    #: runs all mission long; after a resume it starts afresh (its state is in its plugin and the blackboard)
+    restarts_on_resume = True
     requires = ("mapping",)
     outputs = {
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate with variances"),
@@ -63,7 +65,6 @@ class UpdateLandscape(Leaf):
 
     def update(self) -> Status:
         backend = self.context.require_backend()
-        mapper: MappingPlugin = self.context.plugins["mapping"]  # type: ignore[assignment]
         state = measured_state(self)
         self._driving |= state.moving_base
         self._swept.append(np.asarray(state.q, dtype=float))
@@ -83,8 +84,13 @@ class UpdateLandscape(Leaf):
         if state.time + 1e-9 < self._next_update:
             return Status.RUNNING
         swept = None if self._driving else np.array(self._swept)
-        stats = mapper.update(self._scans, swept_q=swept, time=state.time, base=state.base)
-        self.write("elevation", mapper.estimate())
+        try:
+            stats = self.call_plugin("mapping", "update", self._scans, swept_q=swept, time=state.time,
+                                     base=state.base)
+            self.write("elevation", self.call_plugin("mapping", "estimate"))
+        except PluginFault as fault:  # the map can no longer be trusted: the task beside it stops
+            self.feedback_message = fault.feedback()
+            return Status.FAILURE
         self.updates += 1
         self.feedback_message = (f"map at {state.time:.1f} s: {stats.fused} of {stats.points} points fused, "
                                  f"{stats.rejected_body} on the machine, {stats.cells_swept} cells swept")
@@ -147,7 +153,6 @@ class _MapCondition(Leaf):
         return float(getattr(tolerances, "fraction", 1.0)) if tolerances is not None else 1.0
 
     def update(self) -> Status:
-        mapper: MappingPlugin = self.context.plugins["mapping"]  # type: ignore[assignment]
         try:
             below, above = self._limits()
         except LookupError as exc:
@@ -157,7 +162,11 @@ class _MapCondition(Leaf):
         if len(polygon) < 3:
             self.feedback_message = f"{what} is empty: nothing to do"
             return Status.SUCCESS
-        stats = mapper.error_against(self.read("target"), polygon, (below, above))
+        try:
+            stats = self.call_plugin("mapping", "error_against", self.read("target"), polygon, (below, above))
+        except PluginFault as fault:
+            self.feedback_message = fault.feedback()
+            return Status.FAILURE
         fraction = self._min_fraction()
         met = stats.met(self.config.min_coverage, fraction)
         if stats.cells == 0:
@@ -183,7 +192,10 @@ class WithinTolerance(_MapCondition):
     ``tolerances.fraction``). The mean criterion (``tolerances.final_mean``) asks for a finish
     the per-cell bound alone does not: a share whose every cell stands 5 cm high is within 10 cm.
     It is dropped once the planner says it can do no more here (:mod:`.nothing_more`): another
-    cycle would not lower the mean, and the cells' criterion still decides.
+    cycle would not lower the mean, and the cells' criterion still decides — unless cuts from
+    here stalled on hard ground (``HARD_GROUND``, the target already raised over each spot):
+    then what the planner cannot take is left, and the check succeeds saying so, for the
+    report's ``hard_ground`` to account for.
     """
 
     summary = "map within final tolerance of the target over the share"
@@ -206,6 +218,12 @@ class WithinTolerance(_MapCondition):
         value = getattr(self._mission_tolerances(), "final_mean", None)
         return None if value is None else float(value)
 
+    def _hard_ground_here(self) -> int:
+        """How many hard spots (:mod:`.hard_ground`) cuts from this base location found."""
+        share = current_share(self)
+        index = share.index if share is not None else self.context.log.base_index
+        return sum(spot.base_index == index for spot in self.context.log.hard_spots)
+
     def _nothing_more(self) -> str | None:
         share = current_share(self)
         index = share.index if share is not None else self.context.log.base_index
@@ -214,8 +232,13 @@ class WithinTolerance(_MapCondition):
     def _judge(self, stats: ErrorStats, met: bool, what: str) -> bool:
         if not met:
             why = self._nothing_more()
-            if why is not None:  # what stays out of tolerance, the planner cannot take: say so
-                self.feedback_message += f"; {why}"
+            if why is None:
+                return False
+            self.feedback_message += f"; {why}"  # what stays out of tolerance, the planner cannot take: say so
+            hard = self._hard_ground_here()
+            if hard:  # the rest stands on ground the bucket cannot cut: digging on would only repeat the stalls
+                self.feedback_message += f"; the bucket stalled on hard ground here {hard}x: the rest is left"
+                return True
             return False
         limit = self._mean_limit()
         if limit is None or stats.mean_abs <= limit:

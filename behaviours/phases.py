@@ -19,6 +19,9 @@ reference done, state within end   command sent; SUCCESS
 reference done, not yet at end     command sent; RUNNING (settling)
 past ``time_factor`` x planned     neutral sent; FAILURE ``PHASE_TIMEOUT``
   + ``time_slack``
+Cut: relief pressure held, the     neutral sent; target raised over the spot;
+  edge still or riding high, or      FAILURE ``HARD_GROUND``
+  again where a cut held it before
 stopped from above (INVALID)       neutral sent
 ================================  ==========================================
 """
@@ -31,11 +34,14 @@ import numpy as np
 from py_trees.common import Status
 from pydantic import Field
 
+from earthcut.model.hard_ground import FlooredTarget, HardSpot
+from earthcut.model.messages import MachineState
 from earthcut.model.units import degrees
 from earthcut.plugins.planning.results import CyclePlan
 
 from . import keys
 from .errors import TaskError
+from .hard_ground import StallWatch, repeated
 from .leaf import Leaf, LeafConfig, Port
 from .reference_tracking import EndTolerance, ReferenceTracker, neutral
 from .state import estimated_state
@@ -78,7 +84,11 @@ class TrackPhase(Leaf):
     def update(self) -> Status:
         if self._tracker is None:
             return self._finish(Status.FAILURE, TaskError.NO_PLAN, "no cycle plan to track")
-        step = self._tracker.step(estimated_state(self))
+        state = estimated_state(self)
+        stopped = self._watch(state)
+        if stopped is not None:
+            return stopped
+        step = self._tracker.step(state)
         record = self._record
         assert record is not None
         record.ticks += 1
@@ -88,6 +98,10 @@ class TrackPhase(Leaf):
         self.write("command", step.command)
         self.feedback_message = step.text
         return Status.RUNNING
+
+    def _watch(self, state: MachineState) -> Status | None:
+        """A phase's own check of the machine each tick before the MPC step; a status ends the phase."""
+        return None
 
     def _finish(self, status: Status, code: TaskError, text: str) -> Status:
         now = self.context.now()
@@ -125,10 +139,77 @@ class Approach(TrackPhase):
 
 
 class Cut(TrackPhase):
-    """Phase 2: the digging profile (normal digging) or the grading pass (tip grading)."""
+    """Phase 2: the digging profile (normal digging) or the grading pass (tip grading).
+
+    Watches for ground the bucket cannot cut (:mod:`.hard_ground`): relief pressure on boom,
+    stick or bucket held ``stall_hold_s`` with the edge standing still, or riding
+    ``stall_lift`` above its path, or held again where an earlier cycle's cut held it at the
+    same height (no progress), fails the cut with ``HARD_GROUND``, records the spot, and raises the target there to the edge's height
+    (:class:`~earthcut.model.hard_ground.FlooredTarget`), so no later cycle plans below it.
+    """
 
     phase = "cut"
-    summary = "phase 2: the cut or grading pass (MPC)"
+    summary = "phase 2: the cut or grading pass (MPC); hard ground stops it and raises the target there"
+    inputs = {**TrackPhase.inputs, "target": Port(keys.TARGET, "target landscape")}
+    outputs = {**TrackPhase.outputs, "target": Port(keys.TARGET, "the target, raised over hard ground found")}
+
+    class Config(TrackPhase.Config):
+        stall_pressure: float = Field(0.95, gt=0.5, le=1.0,
+                                      description="share of the relief pressure that counts as pushing at relief")
+        stall_hold_s: float = Field(1.0, gt=0.0, le=10.0,
+                                    description="relief held this long with the edge still: hard ground [s]")
+        stall_progress: float = Field(0.05, gt=0.0, le=0.5,
+                                      description="the edge moving less than this while it holds is standing still [m]")
+        stall_lift: float = Field(0.08, gt=0.0, le=1.0,
+                                  description="the edge this far above its planned path (where it passes nearest "
+                                              "in plan view) while it holds rides on hard ground [m]")
+        hard_radius: float = Field(0.75, gt=0.0, le=5.0,
+                                   description="the ground within this of the stalled edge is taken as hard [m]")
+
+    def initialise(self) -> None:
+        super().initialise()
+        machine = self.context.require_machine()
+        c = self.config
+        self._stall = StallWatch(machine.hydraulics.relief_pressure, c.stall_pressure, c.stall_hold_s,
+                                 c.stall_progress, c.stall_lift)
+        self._path: np.ndarray | None = None
+
+    def _watch(self, state: MachineState) -> Status | None:
+        if self._tracker is None:
+            return None
+        kin = self.context.require_machine().kinematics
+        tip = kin.tip_position(state.q, state.base)
+        if self._path is None:  # the planned tip path, sampled once: what the edge should cut along
+            reference = self._tracker.reference
+            self._path = kin.tip_position(reference.sample(np.linspace(0.0, reference.duration, 200)), state.base)
+        # height over the path where it passes nearest in plan view (not at the same time: a cut at relief lags)
+        nearest = int(np.argmin(np.hypot(self._path[:, 0] - tip[0], self._path[:, 1] - tip[1])))
+        stall = self._stall.update(state.time, state.pressures, tip, state.pressures_valid,
+                                   above=float(tip[2] - self._path[nearest, 2]))
+        if stall is not None:
+            return self._hard(state, stall.tip, self._stall.describe(stall))
+        episode = self._stall.held()
+        if episode is None:
+            return None
+        episodes = self.context.log.relief_episodes
+        earlier = repeated(episode, episodes, before=self._start)
+        episodes.append(episode)
+        if earlier is None:
+            return None
+        return self._hard(state, np.array([episode.x, episode.y, episode.z]),
+                          f"relief held {self.config.stall_hold_s:.1f} s again at ({episode.x:.2f}, {episode.y:.2f}, "
+                          f"{episode.z:.2f}) m, where the cut of {earlier.time:.0f} s held it with the edge "
+                          f"{abs(episode.z - earlier.z) * 100:.0f} mm higher or lower: the ground is no lower")
+
+    def _hard(self, state: MachineState, edge: np.ndarray, why: str) -> Status:
+        """Hard ground found at ``edge``: the spot recorded, the target raised over it, the cut failed."""
+        spot = HardSpot(float(edge[0]), float(edge[1]), float(edge[2]), self.config.hard_radius, state.time,
+                        self.context.log.base_index)
+        self.write("target", FlooredTarget.over(self.read("target")).with_spot(spot))
+        self.context.log.hard_spots.append(spot)
+        return self._finish(Status.FAILURE, TaskError.HARD_GROUND,
+                            f"{why}: hard ground; the target is raised to {spot.z:.2f} m within {spot.radius:.2f} m "
+                            f"of it")
 
 
 class Lift(TrackPhase):

@@ -45,6 +45,7 @@ from . import keys
 from .background import BackgroundJob, JobState
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
+from .plugin_gate import PluginFault
 from .state import current_share, estimated_state
 
 _KINDS = {"normal_digging": ProfileKind.NORMAL, "tip_grading": ProfileKind.TIP_GRADING}
@@ -155,6 +156,7 @@ class PlanCycle(Leaf):
         (``base``: the estimated pose, not the base location's nominal one — a crawler stopped 10 cm off
         would cut 10 cm off)."""
         planner: PlanningPlugin = self.context.plugins["planning"]  # type: ignore[assignment]
+        plan_cycle = self.guarded("planning", "plan_cycle", planner)  # a raise or a garbage plan: a PluginFault
         width = float(self.context.require_machine().spec.bucket.width)
         ranked = rank_planes(share, estimate, target, tolerance, width)[: self.config.max_planes]
         start = time.perf_counter()
@@ -173,9 +175,8 @@ class PlanCycle(Leaf):
                 dump_site = dataclasses.replace(dump_site, floor=levelled_heights(dump_site.floor, base))
             base = level_base(base)
         for choice in ranked:
-            plan = planner.plan_cycle(estimate, target, base, choice.swing, start_q, dump_site,
-                                      previous=previous.get((base_index, round(choice.swing, 6))), kind=kind,
-                                      region=region)
+            plan = plan_cycle(estimate, target, base, choice.swing, start_q, dump_site,
+                              previous=previous.get((base_index, round(choice.swing, 6))), kind=kind, region=region)
             swing = choice.swing
             tried.append((choice.swing, plan.outcome.name))
             if plan.ok:
@@ -197,7 +198,11 @@ class PlanCycle(Leaf):
         if state == JobState.WAITING:
             self.feedback_message = f"planning ({waited:.1f} s)"
             return Status.RUNNING
-        answer = self._job.result()
+        try:
+            answer = self._job.result()
+        except PluginFault as fault:  # the planner raised or planned garbage: no cycle, the reason recorded
+            self._job = None
+            return self._fail(fault.code, fault.text)
         self._job = None
         plan = answer.plan
         assert cycle is not None

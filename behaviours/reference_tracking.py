@@ -5,7 +5,10 @@ plans from the estimated state, the first tick's worth of its local trajectory g
 to the backend as a velocity command (valid for ``hold`` seconds, so a stalled tree
 leaves the valves neutral), and the motion is done when the reference has run out and
 the state is within tolerance of its end. :class:`ReferenceTracker` is that loop,
-for a leaf to call from its ``update``.
+for a leaf to call from its ``update``. The MPC is called through the leaves' plugin gate
+(:func:`~earthcut.behaviours.plugin_gate.guarded`): an MPC that raises, or answers with a
+non-finite or misshapen command, gets the machine commanded neutral and the step a
+FAILURE naming it (``PLUGIN_RAISED`` / ``PLUGIN_GARBAGE``), like a safe stop.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from earthcut.plugins.mpc.base import MpcPlugin
 
 from .errors import TaskError
 from .leaf import Leaf
+from .plugin_gate import PluginFault
 
 
 def neutral(leaf: Leaf) -> None:
@@ -65,18 +69,30 @@ class ReferenceTracker:
         self.deadline = start + tolerance.time_factor * reference.duration + tolerance.time_slack
         self.end = reference.q[-1]
         self.mpc: MpcPlugin = leaf.context.plugins["mpc"]  # type: ignore[assignment]
-        self.mpc.reset()
+        self._track = leaf.guarded("mpc", "track", self.mpc)
+        #: a fault of the MPC's reset(): the first step fails with it (valves neutral)
+        self.fault: PluginFault | None = None
+        try:
+            leaf.guarded("mpc", "reset", self.mpc)()
+        except PluginFault as fault:
+            self.fault = fault
 
     def step(self, state: MachineState) -> TrackStep:
-        """Send this tick's command; SUCCESS at the end, FAILURE (valves neutral) on a timeout or safe stop."""
+        """Send this tick's command; SUCCESS at the end, FAILURE (valves neutral) on a timeout, a safe stop or
+        an MPC that raised or answered with garbage."""
         now = state.time
         t_ref = now - self.start
+        if self.fault is not None:
+            return self._faulted(self.fault)
         if now > self.deadline + 1e-9:
             neutral(self.leaf)
             return TrackStep(Status.FAILURE, TaskError.PHASE_TIMEOUT,
                              f"{self.label} not at its end after {t_ref:.1f} s (planned "
                              f"{self.reference.duration:.1f} s); {self.distance_text(state.q)}")
-        result = self.mpc.track(state, self.reference, t_ref)
+        try:
+            result = self._track(state, self.reference, t_ref)
+        except PluginFault as fault:
+            return self._faulted(fault)
         if not result.ok:
             neutral(self.leaf)
             return TrackStep(Status.FAILURE, TaskError.MPC_SAFE_STOP,
@@ -93,6 +109,11 @@ class ReferenceTracker:
         text = (f"{self.label}: {left:.1f} s of reference left" if left > 0 else
                 f"{self.label}: settling, {self.distance_text(state.q)}")
         return TrackStep(Status.RUNNING, text=text, command=command.velocities, step_ms=result.step_ms)
+
+    def _faulted(self, fault: PluginFault) -> TrackStep:
+        """The MPC failed as a plugin: a stop (valves neutral), and the fault's code and text."""
+        neutral(self.leaf)
+        return TrackStep(Status.FAILURE, fault.code, f"{self.label}: {fault.text}")
 
     def at_end(self, q: np.ndarray) -> bool:
         swing_error = abs(float(wrap_angle(q[0] - self.end[0])))

@@ -24,6 +24,8 @@ class EstimateState(Leaf):
     """Filters the measured joint states every tick; writes the estimate for the other leaves."""
 
     summary = "measured joint states -> filtered estimate, every tick"
+    #: runs all mission long; after a resume its filter starts again from the measurement
+    restarts_on_resume = True
     inputs = {"command": Port(keys.MACHINE_COMMAND, "velocities last commanded (4,)")}
     outputs = {"estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state")}
 

@@ -36,12 +36,11 @@ from pydantic import Field
 
 from earthcut.model.grid import HeightMap
 from earthcut.model.units import degrees
-from earthcut.plugins.mapping.base import MappingPlugin
 from earthcut.plugins.planning.time_allocation import acceleration_limits, allocate, with_ramps
 
 from . import keys
-from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
+from .plugin_gate import PluginFault
 from .reference_tracking import EndTolerance, ReferenceTracker, neutral
 from .state import estimated_state
 
@@ -79,14 +78,19 @@ class MapCoversRoi(Leaf):
         self._surveyed = False
 
     def update(self) -> Status:
-        mapper: MappingPlugin = self.context.plugins["mapping"]  # type: ignore[assignment]
-        seen = mapper.coverage(self._first_work())
+        try:
+            seen = float(self.call_plugin("mapping", "coverage", self._first_work()))
+        except PluginFault as fault:  # the survey (if one is under way) stops with the valves neutral
+            if self._tracker is not None:
+                neutral(self)
+            self.feedback_message = fault.feedback()
+            return Status.FAILURE
         waited = self.context.now() - self._start
         c = self.config
         if self._tracker is not None:
             step = self._tracker.step(estimated_state(self))
             if step.status == Status.FAILURE:
-                self.feedback_message = f"survey stopped: {step.text}"
+                self.feedback_message = f"survey stopped: {step.code.tag()} {step.text}"
                 return Status.FAILURE
             self.write("command", step.command)
             if step.status == Status.RUNNING:

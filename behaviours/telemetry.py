@@ -97,6 +97,13 @@ class MissionLog:
         self.events: list[dict[str, Any]] = []  # base arrivals and other spans for the timeline
         self.arrivals: list[Any] = []  # base_moves.ArrivalRecord, one per arrival after a move
         self.unfinished: dict[int, str] = {}  # base index -> why its work failed (base_outcome.py)
+        #: faults the leaves detected (a plugin that raised or answered garbage): the runner stops on these
+        self.faults: list[Any] = []
+        #: where cuts stalled on ground the bucket cannot cut (model.hard_ground.HardSpot), oldest first
+        self.hard_spots: list[Any] = []
+        #: each stretch of relief a cut held (behaviours.hard_ground.ReliefEpisode): a second at the same place
+        #: and height in a later cycle is hard ground
+        self.relief_episodes: list[Any] = []
 
     # -- writers
     def begin_cycle(self, kind: str, start: float) -> CycleRecord:

@@ -22,6 +22,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from earthcut.model.cli_types import finite, whole
+
 EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_NOT_RUNNABLE, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
 EPILOG = """exit status: 0 ok (run: the mission succeeded), 1 a run failed, timed out or was stopped by a fault,
@@ -74,10 +76,15 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("plugins", help="list installed plugins, backends and behaviours, by family")
 
     p = sub.add_parser("run", help="run a mission against a backend; write report.json and run.mcap")
-    p.add_argument("mission", metavar="MISSION", help="a mission file")
+    p.add_argument("mission", metavar="MISSION", nargs="?", help="a mission file (not needed with --resume)")
     p.add_argument("--backend", metavar="NAME", help="backend to use instead of the mission's backend.kind")
-    p.add_argument("--out", metavar="DIR", help="output folder (default: runs/<mission>-<time>)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed for the backend's noise (default 0)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: a new runs/<mission>-<time>); one that "
+                                                "holds a run already is refused without --force")
+    p.add_argument("--force", action="store_true", help="replace the run in --out (its report and checkpoint)")
+    p.add_argument("--resume", metavar="DIR",
+                   help="continue the run in DIR from its last checkpoint (after Ctrl-C, a kill or a crash), "
+                        "with the mission, seed and options it was started with")
+    p.add_argument("--seed", type=whole(0), default=0, metavar="N", help="seed for the backend's noise (default 0)")
     p.add_argument("--allow-unbuilt", action="store_true",
                    help="run even though the tree has leaves that are not built yet (they fail when reached)")
     p.add_argument("--no-log", action="store_true",
@@ -88,28 +95,28 @@ def _parser() -> argparse.ArgumentParser:
                         "connect to it over the loopback")
     p.add_argument("--emulator", action="store_true",
                    help="with --backend can: connect to an `earthcut emulate` started by hand on its default ports")
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+    p.add_argument("--time-scale", type=finite, default=1.0, metavar="K",
                    help="with --emulate or --emulator: machine seconds per wall second (default 1; below 1 the "
                         "emulated machine and the backend run in slow motion; the emulator's must be the same)")
 
     p = sub.add_parser("emulate", help="the mission's excavator emulated behind CAN (socketcand hub on 127.0.0.1), "
                                        "until Ctrl-C")
     p.add_argument("mission", metavar="MISSION", help="the mission whose machine and site are emulated")
-    p.add_argument("--port", type=int, default=29536, help="CAN hub port (default 29536; 0: any free one)")
-    p.add_argument("--sensor-port", type=int, default=29537, help="sensor stream port (default 29537; 0: any)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the simulator's noise (default 0)")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s of machine time")
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+    p.add_argument("--port", type=whole(0), default=29536, help="CAN hub port (default 29536; 0: any free one)")
+    p.add_argument("--sensor-port", type=whole(0), default=29537, help="sensor stream port (default 29537; 0: any)")
+    p.add_argument("--seed", type=whole(0), default=0, metavar="N", help="seed of the simulator's noise (default 0)")
+    p.add_argument("--duration", type=finite, default=None, metavar="S", help="stop after S s of machine time")
+    p.add_argument("--time-scale", type=finite, default=1.0, metavar="K",
                    help="machine seconds per wall second (default 1: real time; below 1: slow motion for a computer "
                         "too slow for the executive in real time; the backend's time_scale must match)")
 
     p = sub.add_parser("replay", help="summarise a run from its run.mcap (the tree's timeline, dig cycles, faults); "
                                       "--at T: the tree at machine time T")
     p.add_argument("run", metavar="RUN", help="a run folder (runs/<mission>-<time>) or its run.mcap")
-    p.add_argument("--at", type=float, metavar="T",
+    p.add_argument("--at", type=finite, metavar="T",
                    help="print every node's status and feedback as they were after the last tick at or before T "
                         "seconds of machine time, and the machine's state then")
-    p.add_argument("--depth", type=int, metavar="N",
+    p.add_argument("--depth", type=whole(0), metavar="N",
                    help="levels of the tree to show, the root being 1 (default: 4 in the summary, all with --at)")
 
     p = sub.add_parser("sweep", help="run many missions with values varied along axes (seeds, soils, plugins, "
@@ -117,7 +124,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("sweep", metavar="SWEEP", help="a sweep file (YAML)")
     p.add_argument("--out", metavar="DIR", help="output folder (default: runs/sweeps/<sweep name>)")
     p.add_argument("--address", metavar="ADDR", help="the Ray cluster to run on (default: start Ray here)")
-    p.add_argument("--workers", type=int, metavar="N", help="at most N runs at a time (default: one per core)")
+    p.add_argument("--workers", type=whole(1), metavar="N", help="at most N runs at a time (default: one per core)")
     p.add_argument("--resume", action="store_true", help="skip the runs whose folder holds a finished report")
 
     p = sub.add_parser("bench", help="run the benchmarks under bench/ and print their figures")
@@ -323,8 +330,20 @@ def _cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .run import run_mission
+    from .run import resume_run, run_mission
 
+    if args.resume is not None:
+        given = [flag for flag, value in (("--out", args.out), ("--backend", args.backend), ("--force", args.force),
+                                          ("--seed", args.seed != 0), ("--emulate", args.emulate),
+                                          ("--no-log", args.no_log)) if value]
+        if given:
+            print(f"earthcut run: --resume continues a run with its own options; drop {', '.join(given)}",
+                  file=sys.stderr)
+            return EXIT_INVALID
+        return resume_run(Path(args.resume), mission_path=args.mission)
+    if args.mission is None:
+        print("earthcut run: name a mission file (or --resume DIR)", file=sys.stderr)
+        return EXIT_INVALID
     out = Path(args.out) if args.out else None
     if not 0 < args.time_scale <= 1:
         print("earthcut run: --time-scale must be in (0, 1]", file=sys.stderr)
@@ -335,7 +354,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     emulate = "spawn" if args.emulate else "attach" if args.emulator else None
     return run_mission(args.mission, backend_name=args.backend, out=out, seed=args.seed,
                        allow_unbuilt=args.allow_unbuilt, emulate=emulate, time_scale=args.time_scale,
-                       run_log=not args.no_log)
+                       run_log=not args.no_log, force=args.force)
 
 
 # ----------------------------------------------------------------------------- sweep

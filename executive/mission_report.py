@@ -15,7 +15,7 @@ own beliefs:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ from earthcut.backends.base import Backend
 from earthcut.behaviours.telemetry import MissionLog
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.hard_ground import floor_at
 from earthcut.model.localisation import pose_error
 from earthcut.model.machine import Machine
 from earthcut.model.terrain import rasterize
@@ -200,9 +201,30 @@ def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMa
         "base_locations": base_summary(mission, backend, log, truth),
         "calibration": calibration_source,
         "inspection": inspection_section(log, truth.inspections, spec.target, out),
+        "hard_ground": hard_ground_section(log, grid, mask, target, surface, tolerance, source),
         "files": {"grids": grids_path.name, "plots": [p.name for p in plot_paths]},
     }
     return results
+
+
+def hard_ground_section(log: MissionLog, grid: GridSpec, mask: NDArray[np.bool_], target: FloatArray,
+                        surface: FloatArray, tolerance: float, source: str) -> dict[str, Any] | None:
+    """Where cuts met ground the bucket could not cut: the spots, the part of the ROI left above the target
+    because of them, and the final error against what could be reached there (null when none was met)."""
+    if not log.hard_spots:
+        return None
+    xs, ys = grid.centres()
+    floor = floor_at(log.hard_spots, xs, ys)
+    raised = mask & (floor > target + tolerance)
+    reachable = np.maximum(target, floor)
+    return {
+        "spots": [asdict(spot) for spot in log.hard_spots],
+        "undiggable_area_m2": float(raised.sum() * grid.cell**2),
+        "undiggable_roi_fraction": float(raised.sum() / max(int(mask.sum()), 1)),
+        "max_above_target_m": float((floor - target)[raised].max()) if raised.any() else 0.0,
+        #: the same figures as final_error, against the target raised over the hard ground
+        "final_error_reachable": evaluation.final_error(surface, reachable, mask, tolerance, source),
+    }
 
 
 def cycle_summary(log: MissionLog) -> dict[str, Any]:

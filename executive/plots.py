@@ -4,7 +4,8 @@ One function per figure, each taking plain arrays (what ``grids.npz`` and the re
 hold) and returning the PNG's path: elevation before and after, the final error over
 the ROI, the hydraulic demand against its limits (the paper's Fig. 10c) and the
 mission's timeline of phases per base location. Empty inputs still give a figure
-that says so, because a run that stopped early still gets a report.
+that says so, because a run that stopped early still gets a report. Each ``plot_*``
+saves the matplotlib figure its ``*_figure`` twin builds (tests read what it shows there).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402 - after the backend is chosen
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from numpy.typing import ArrayLike  # noqa: E402
 
@@ -66,6 +68,12 @@ def _cmap(name: str, bad: Any = UNKNOWN_COLOUR) -> Any:
 def plot_elevation(path: str | Path, grid: GridSpec, before: ArrayLike, after: ArrayLike, roi_polygon: ArrayLike,
                    base_xy_list: Sequence[Any] = ()) -> Path:
     """Ground before and after the run side by side on one colour scale, with the ROI and the base locations."""
+    return _save(elevation_figure(grid, before, after, roi_polygon, base_xy_list), path)
+
+
+def elevation_figure(grid: GridSpec, before: ArrayLike, after: ArrayLike, roi_polygon: ArrayLike,
+                     base_xy_list: Sequence[Any] = ()) -> Figure:
+    """The figure :func:`plot_elevation` saves."""
     before, after = np.asarray(before, dtype=float), np.asarray(after, dtype=float)
     both = np.concatenate([before.ravel(), after.ravel()])
     finite = both[np.isfinite(both)]
@@ -92,7 +100,7 @@ def plot_elevation(path: str | Path, grid: GridSpec, before: ArrayLike, after: A
         handles.append(Patch(facecolor=UNKNOWN_COLOUR, label="unknown"))
     axes[0].legend(handles=handles, loc="upper left", fontsize=8)
     fig.colorbar(image, ax=list(axes), label="elevation [m]", shrink=0.9)
-    return _save(fig, path)
+    return fig
 
 
 def plot_error(path: str | Path, grid: GridSpec, error: ArrayLike, roi_polygon: ArrayLike, tolerance: float,
@@ -102,6 +110,12 @@ def plot_error(path: str | Path, grid: GridSpec, error: ArrayLike, roi_polygon: 
     Diverging colours symmetric about 0 (red: soil left above the target, blue: cut
     too deep), the ± tolerance marked on the colour bar, unknown cells dark grey.
     """
+    return _save(error_figure(grid, error, roi_polygon, tolerance, margin), path)
+
+
+def error_figure(grid: GridSpec, error: ArrayLike, roi_polygon: ArrayLike, tolerance: float,
+                 margin: float = 1.0) -> Figure:
+    """The figure :func:`plot_error` saves."""
     error = np.asarray(error, dtype=float)
     poly = np.asarray(roi_polygon, dtype=float)[:, :2]
     (x0, y0), (x1, y1) = poly.min(axis=0), poly.max(axis=0)
@@ -134,7 +148,7 @@ def plot_error(path: str | Path, grid: GridSpec, error: ArrayLike, roi_polygon: 
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
     ax.legend(handles=[Patch(facecolor=UNKNOWN_COLOUR, label="unknown"), ax.lines[0]], loc="upper right", fontsize=8)
-    return _save(fig, path)
+    return fig
 
 
 def plot_limits(path: str | Path, times: ArrayLike, flow_ratio: ArrayLike, power_ratio: ArrayLike,
@@ -144,6 +158,11 @@ def plot_limits(path: str | Path, times: ArrayLike, flow_ratio: ArrayLike, power
     The axis stops at ``ceiling`` times the limit (values above are drawn at the top);
     the legend gives each peak.
     """
+    return _save(limits_figure(times, flow_ratio, power_ratio, ceiling), path)
+
+
+def limits_figure(times: ArrayLike, flow_ratio: ArrayLike, power_ratio: ArrayLike, ceiling: float = 2.5) -> Figure:
+    """The figure :func:`plot_limits` saves: a power panel above a pump-flow panel."""
     t = np.asarray(times, dtype=float).ravel()
     panels = (("power", np.asarray(power_ratio, dtype=float).ravel(), "tab:blue"),
               ("pump flow", np.asarray(flow_ratio, dtype=float).ravel(), "tab:orange"))
@@ -164,7 +183,7 @@ def plot_limits(path: str | Path, times: ArrayLike, flow_ratio: ArrayLike, power
             ax.text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center", va="center")
     axes[-1].set_xlabel("machine time [s]")
     axes[0].set_title("Power and pump flow demanded by the commands, against their limits")
-    return _save(fig, path)
+    return fig
 
 
 def _phase_colours(labels: Sequence[str]) -> dict[str, str]:
@@ -180,6 +199,11 @@ def plot_timeline(path: str | Path, spans: Sequence[Mapping[str, Any]]) -> Path:
     ``spans`` are ``{"start", "end", "lane", "label", "ok"}``; failed spans are hatched
     with a red edge. Lanes are drawn top-down in the order they first appear.
     """
+    return _save(timeline_figure(spans), path)
+
+
+def timeline_figure(spans: Sequence[Mapping[str, Any]]) -> Figure:
+    """The figure :func:`plot_timeline` saves: one bar collection per (lane, phase, ok) group."""
     lanes = list(dict.fromkeys(str(s["lane"]) for s in spans))
     labels = list(dict.fromkeys(str(s["label"]) for s in spans))
     ordered = [p for p in PHASE_COLOURS if p in labels] + [p for p in labels if p not in PHASE_COLOURS]
@@ -209,4 +233,4 @@ def plot_timeline(path: str | Path, spans: Sequence[Mapping[str, Any]]) -> Path:
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     else:
         ax.text(0.5, 0.5, "no spans", transform=ax.transAxes, ha="center", va="center")
-    return _save(fig, path)
+    return fig

@@ -51,6 +51,12 @@ class Progress:
         self._last_draw = -1e9
         self._live: Any = None
 
+    def skip_shown(self) -> None:
+        """Count what the log already holds as printed (a resumed run printed it before it stopped)."""
+        self._printed_cycles = sum(c.status != "running" for c in self.log.cycles)
+        self._printed_inspections = sum(r.status != "running" for r in self.log.inspections)
+        self._printed_arrivals = len(self.log.arrivals)
+
     def __call__(self, tick: int, now: float) -> None:
         if self._machine_start is None:
             self._machine_start = now

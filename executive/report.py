@@ -65,11 +65,13 @@ class RunReport:
     base_locations: list[dict[str, Any]] = field(default_factory=list)
     calibration: str | None = None  # where the sensor extrinsics came from ("nominal" or a file)
     inspection: dict[str, Any] | None = None  # null when the mission has no inspection or none ran
+    #: ground the bucket could not cut: spots, the ROI area left above the target, error against the reachable
+    hard_ground: dict[str, Any] | None = None
     files: dict[str, Any] = field(default_factory=dict)  # grids.npz and plots beside the report
     timing: dict[str, Any] = field(default_factory=dict)  # the executive's own tick times, real-time factor
     backend: str | None = None
     seed: int = 0
-    started_at: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    started_at: str = field(default_factory=lambda: RunReport.now_iso())
     tick_rate_hz: float = 0.0
     ticks: int = 0
     duration: dict[str, float] = field(default_factory=lambda: {"machine_s": 0.0, "wall_s": 0.0})
@@ -82,6 +84,13 @@ class RunReport:
     history: list[Transition] = field(default_factory=list)
     history_truncated: bool = False
     error: str | None = None  # a traceback, when a behaviour or the backend raised
+    resumed: int = 0  # how many times the run was resumed from a checkpoint (earthcut run --resume)
+    checkpoint: dict[str, Any] | None = None  # the last checkpoint written: machine time, cycles, size, write time
+
+    @staticmethod
+    def now_iso() -> str:
+        """The time now as ``started_at`` gives it (UTC, to the second)."""
+        return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -65,6 +65,20 @@ def stop_on_signals(request: StopRequest) -> Iterator[StopRequest]:
 
 
 @dataclass
+class RunnerState:
+    """What the loop itself has counted so far: saved in a checkpoint, given back to resume the run."""
+
+    ticks: int
+    machine_start: float
+    wall_s: float  # wall time of the run so far (all its parts, when it was resumed before)
+    stats: dict[str, BehaviourStats]  # by node path
+    last: dict[str, str]  # each node's status after the last tick, by path
+    history: list[Transition]
+    history_truncated: bool
+    tick_wall_ms: list[float]
+
+
+@dataclass
 class RunOutcome:
     status: str  # success | failure | stopped | error
     reason: str
@@ -94,6 +108,24 @@ class _Recorder:
         self.last = {node.id: node.status for node in self.nodes}
         self.history: list[Transition] = []
         self.truncated = False
+
+    def resume(self, state: RunnerState) -> None:
+        """Carry on the counts of a resumed run (the tree itself is restored by the caller)."""
+        for node in self.nodes:
+            path = self.paths[node.id]
+            if path in state.stats:
+                self.stats[node.id] = state.stats[path]
+            if path in state.last:
+                self.last[node.id] = Status(state.last[path])
+        self.history = list(state.history)
+        self.truncated = state.history_truncated
+
+    def state(self, ticks: int, machine_start: float, wall_s: float, tick_wall_ms: list[float]) -> RunnerState:
+        return RunnerState(ticks=ticks, machine_start=machine_start, wall_s=wall_s,
+                           stats={self.paths[i]: s for i, s in self.stats.items()},
+                           last={self.paths[i]: s.value for i, s in self.last.items()},
+                           history=list(self.history), history_truncated=self.truncated,
+                           tick_wall_ms=list(tick_wall_ms))
 
     def tick(self, tick: int, now: float, dt: float) -> None:
         """Tick the tree once, timing each node between the yields of the tick generator."""
@@ -172,21 +204,34 @@ def _tip(root: Behaviour, paths: dict[object, str]) -> dict[str, str] | None:
 def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
              wall_clock: Callable[[], float] = time.monotonic, handle_signals: bool = True,
              before_first_tick: Callable[[], None] | None = None,
-             after_tick: Callable[[int, float], None] | None = None) -> RunOutcome:
+             after_tick: Callable[[int, float], None] | None = None,
+             resume: RunnerState | None = None,
+             checkpoint: Callable[[Callable[[], RunnerState]], None] | None = None,
+             tree_faults: Callable[[], list[Fault]] | None = None) -> RunOutcome:
     """Run ``root`` against ``backend`` until it ends; the tree and the backend are always stopped.
 
     ``after_tick(tick, machine_time)`` is called after every tick of the tree (recording,
-    progress display); it must not act on the machine.
+    progress display); it must not act on the machine. ``checkpoint(state)`` is called after
+    it, with a function giving the loop's own counts should it decide to save them.
+    ``resume``: the counts of a run resumed from a checkpoint (the backend, the blackboard and
+    the tree are restored by the caller, the tree in ``before_first_tick``); machine time and
+    ticks carry on from them. ``tree_faults()``: faults the leaves detected (a plugin that
+    raised); a stopping one ends the run right after the tick that raised it, like a backend's.
     """
     dt = 1.0 / settings.tick_rate_hz
     recorder = _Recorder(root, wall_clock)
     request = StopRequest()
     wall_start = wall_clock()
-    ticks = 0
+    wall_before = 0.0 if resume is None else resume.wall_s
+    ticks = 0 if resume is None else resume.ticks
     status, reason, error = "error", "not started", None
     machine_start = machine_now = 0.0
-    faults_seen = 0
-    tick_wall_ms: list[float] = []
+    faults_seen = tree_faults_seen = 0
+    tick_wall_ms: list[float] = [] if resume is None else list(resume.tick_wall_ms)
+
+    def runner_state() -> RunnerState:
+        return recorder.state(ticks, machine_start, wall_before + wall_clock() - wall_start, tick_wall_ms)
+
     signals = stop_on_signals(request) if handle_signals else _no_signals(request)
     with signals:
         try:
@@ -195,6 +240,9 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
             root.setup_with_descendants()
             if before_first_tick is not None:
                 before_first_tick()
+            if resume is not None:
+                machine_start = resume.machine_start
+                recorder.resume(resume)
             while True:
                 if request.signum is not None:
                     status, reason = "stopped", f"stopped by {signal.Signals(request.signum).name}"
@@ -204,12 +252,9 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
                     break
                 backend.advance(dt)
                 machine_now = backend.now()
-                faults = backend.faults()
-                stopping = [f for f in faults[faults_seen:] if f.severity >= FaultSeverity.STOP]
-                faults_seen = len(faults)
-                if stopping:
-                    f = stopping[0]
-                    status, reason = "stopped", f"backend fault {f.code} from {f.source}: {f.message}"
+                stop, faults_seen = _first_stop(backend.faults(), faults_seen)
+                if stop is not None:
+                    status, reason = "stopped", f"backend fault {stop.code} from {stop.source}: {stop.message}"
                     break
                 ticks += 1
                 tick_start = wall_clock()
@@ -217,11 +262,20 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
                 tick_wall_ms.append((wall_clock() - tick_start) * 1e3)
                 if after_tick is not None:
                     after_tick(ticks, machine_now)
+                if tree_faults is not None:
+                    stop, tree_faults_seen = _first_stop(tree_faults(), tree_faults_seen)
+                    if stop is not None:
+                        status, reason = "stopped", f"fault {stop.code} from {stop.source}: {stop.message}"
+                        break
+                if checkpoint is not None:
+                    checkpoint(runner_state)
                 if root.status == Status.SUCCESS:
                     status, reason = "success", "the tree succeeded"
                     break
                 if root.status == Status.FAILURE:
-                    status, reason = "failure", "the tree failed"
+                    tip = root.tip()
+                    why = tip.feedback_message if tip is not None else ""
+                    status, reason = "failure", f"the tree failed: {why}" if why else "the tree failed"
                     break
         except Exception as exc:  # noqa: BLE001 - a bug in a behaviour or backend ends the run, reported
             status, reason = "error", f"{type(exc).__name__}: {exc}"
@@ -238,12 +292,19 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
                 all_faults = backend.faults()
             except Exception:  # noqa: BLE001
                 all_faults = []
+            if tree_faults is not None:
+                all_faults = sorted([*all_faults, *tree_faults()], key=lambda f: f.time)
     return RunOutcome(
         status=status, reason=reason, ticks=ticks, machine_s=machine_now - machine_start,
-        wall_s=wall_clock() - wall_start, signum=request.signum,
+        wall_s=wall_before + wall_clock() - wall_start, signum=request.signum,
         behaviours=list(recorder.stats.values()), history=recorder.history, history_truncated=recorder.truncated,
         faults=all_faults, stopped_running=[recorder.paths[n.id] for n in stopped], stopped_at=tip, error=error,
         tick_wall_ms=tick_wall_ms)
+
+
+def _first_stop(faults: list[Fault], seen: int) -> tuple[Fault | None, int]:
+    """The first stopping fault among those after the ``seen`` first, and how many there are now."""
+    return next((f for f in faults[seen:] if f.severity >= FaultSeverity.STOP), None), len(faults)
 
 
 @contextmanager

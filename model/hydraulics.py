@@ -13,6 +13,12 @@ the extend side, ``[..., i, 1]`` on the retract side, in pascals.
 A pump supplies the side that moves the actuator: extending draws ``a_extend * u``,
 retracting ``a_retract * |u|``; the hydraulic power delivered is that flow times
 the pressure on the supplied side.
+
+A demand the limits cannot be checked on — a NaN or infinite velocity, or a NaN
+pressure — is refused by :meth:`HydraulicModel.saturate`: all four actuators of that
+demand go neutral (zero velocity, the safe value: a valve that closes stops the
+machine; any other value is a guess) and the scale is 0; :meth:`HydraulicModel.saturation`
+also says why.
 """
 
 from __future__ import annotations
@@ -122,15 +128,46 @@ class HydraulicModel:
 
         This is what a load-sensing pump with power control does when the operator asks
         for more than it can give: every function slows in proportion. Returns the
-        achievable velocities and the scale factor applied (1 = no saturation).
+        achievable velocities and the scale factor applied (1 = no saturation). A demand
+        with a non-finite velocity or pressure is refused: zero velocities and scale 0
+        (see :meth:`saturation` for the reason).
         """
+        result = self.saturation(u, pressures)
+        return result.velocity, result.scale
+
+    def saturation(self, u: ArrayLike, pressures: ArrayLike) -> "Saturation":
+        """:meth:`saturate` with the demands it refused and why."""
         u = np.asarray(u, dtype=float)
+        p = np.asarray(pressures, dtype=float)
+        bad_u = ~np.all(np.isfinite(u), axis=-1)
+        bad_p = np.broadcast_to(~np.all(np.isfinite(p), axis=(-2, -1)), bad_u.shape)
+        refused = bad_u | bad_p
+        if refused.any():  # neutral for those rows; the rest are saturated as usual
+            u = np.where(refused[..., None], 0.0, u)
+            p = np.where(refused[..., None, None], 0.0, p)
         # np.where evaluates both branches: a zero or denormal demand divides to inf there, and is not taken
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             per_axis = np.where(np.abs(u) > self.velocity_max, self.velocity_max / np.abs(u), 1.0)
             scale = per_axis.min(axis=-1)
             flow = self.pump_flow(u * scale[..., None])
             scale = np.where(flow > self.pump_flow_max, scale * self.pump_flow_max / flow, scale)
-            power = self.power(u * scale[..., None], pressures)
+            power = self.power(u * scale[..., None], p)
             scale = np.where(power > self.power_max, scale * self.power_max / power, scale)
-        return u * scale[..., None], scale
+        scale = np.where(refused, 0.0, scale)
+        reasons = []
+        if bad_u.any():
+            reasons.append("non-finite velocity demand")
+        if (bad_p & ~bad_u).any():
+            reasons.append("non-finite pressures (the power limit cannot be checked)")
+        reason = f"{' and '.join(reasons)}: neutral" if reasons else ""
+        return Saturation(u * scale[..., None], scale, refused, reason)
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """What the pump makes of velocity demands: the achievable velocities, the scale and what it refused."""
+
+    velocity: FloatArray  # (..., 4) achievable velocities (zero where refused)
+    scale: FloatArray  # (...) factor applied to each demand (1: none, 0: refused)
+    refused: NDArray[np.bool_]  # (...) demands with a non-finite velocity or pressure, sent neutral
+    reason: str  # why any was refused ("" when none was)

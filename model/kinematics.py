@@ -29,17 +29,33 @@ IK_OUT_OF_REACH = 1  #: bucket pin farther than boom + stick can reach, or too c
 IK_BOOM_STROKE = 2
 IK_STICK_STROKE = 3
 IK_BUCKET_STROKE = 4
+IK_NON_FINITE = 5  #: r, z, bucket angle or swing is NaN or infinite (checked first)
 IK_REASONS = {
     IK_OK: "reachable",
     IK_OUT_OF_REACH: "bucket pin out of the boom and stick's reach",
     IK_BOOM_STROKE: "boom cylinder would leave its stroke",
     IK_STICK_STROKE: "stick cylinder would leave its stroke",
     IK_BUCKET_STROKE: "bucket cylinder would leave its stroke",
+    IK_NON_FINITE: "non-finite input",
 }
+
+#: how far [m] a cylinder length may lie outside its stroke before :meth:`ArmKinematics.joint_angles`
+#: refuses it: sensor noise and a filter's overshoot at an end stop stay within a millimetre
+STROKE_TOLERANCE = 1e-3
+_CYLINDERS = ("boom", "stick", "bucket")
 
 
 class UnreachableError(ValueError):
     """A tip pose has no configuration within the cylinders' strokes."""
+
+
+class StrokeError(ValueError):
+    """A configuration with a cylinder length outside its stroke (or not finite) where one within is needed.
+
+    Outside the strokes the cylinder triangles and the bucket linkage are extrapolated or
+    clipped, so the joint angles there describe no pose the machine can take; the message
+    names the first offending cylinder, its length and its stroke.
+    """
 
 
 @dataclass(frozen=True)
@@ -97,10 +113,42 @@ class ArmKinematics:
             g.bucket_linkage.angle(lengths[..., 2]),
         ], axis=-1)
 
-    def joint_angles(self, q: ArrayLike) -> FloatArray:
-        """``(swing, l_boom, l_stick, l_bucket)`` -> ``(swing, theta_boom, theta_stick, theta_bucket)``."""
+    def joint_angles(self, q: ArrayLike, *, tolerance: float = STROKE_TOLERANCE, check: bool = True) -> FloatArray:
+        """``(swing, l_boom, l_stick, l_bucket)`` -> ``(swing, theta_boom, theta_stick, theta_bucket)``.
+
+        Raises :class:`StrokeError` when a length lies more than ``tolerance`` outside its stroke or a
+        value is not finite: there the triangles are clipped and the angles describe no real pose (a
+        boom cylinder 1 m past its stroke puts the tip 8.8 m up). ``check=False`` is for callers that
+        handle such rows themselves (planners evaluating NaN rows of a failed IK in bulk); they get the
+        extrapolation.
+        """
         q = np.asarray(q, dtype=float)
+        if check:
+            problem = self.stroke_problem(q, tolerance)
+            if problem is not None:
+                raise StrokeError(problem)
         return np.concatenate([q[..., :1], self._angles_of_lengths(q[..., 1:])], axis=-1)
+
+    def stroke_problem(self, q: ArrayLike, tolerance: float = STROKE_TOLERANCE) -> str | None:
+        """Why configurations ``(..., 4)`` are not within the strokes (the first offender), or None if they are."""
+        q = np.asarray(q, dtype=float)
+        if q.shape[-1:] != (4,):
+            return f"a configuration needs 4 values (swing and three cylinder lengths), got shape {q.shape}"
+        rows = q.reshape(-1, 4)
+        bad = ~np.isfinite(rows)
+        if bad.any():
+            index = int(np.flatnonzero(bad.any(axis=1))[0])
+            return f"configuration {np.round(rows[index], 4).tolist()} is not finite"
+        lengths = rows[:, 1:]
+        low = lengths < self.length_min - tolerance
+        high = lengths > self.length_max + tolerance
+        if not (low.any() or high.any()):
+            return None
+        index, cylinder = (int(v[0]) for v in np.nonzero(low | high))
+        value = float(lengths[index, cylinder])
+        side = "below" if low[index, cylinder] else "above"
+        return (f"{_CYLINDERS[cylinder]} cylinder length {value:.3f} m is {side} its stroke "
+                f"[{self.length_min[cylinder]:.3f}, {self.length_max[cylinder]:.3f}] m")
 
     def joint_angles_and_arms(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Joint angles ``(..., 4)`` and cylinder moment arms ``(..., 3)`` of configurations, in one pass."""
@@ -160,8 +208,13 @@ class ArmKinematics:
     # ----------------------------------------------------------------- forward kinematics
 
     def planar(self, q: ArrayLike) -> PlanarPose:
-        """Arm points in the arm plane for configurations ``q``."""
-        return self.planar_from_angles(self.joint_angles(q))
+        """Arm points in the arm plane for configurations ``q``.
+
+        Unchecked, for bulk use (planners and the MPC evaluate 100k+ configurations, some of
+        them NaN rows of failed IK): outside the strokes the pose is extrapolated; use
+        :meth:`within_strokes` or :meth:`stroke_problem` first where that matters.
+        """
+        return self.planar_from_angles(self.joint_angles(q, check=False))
 
     def planar_from_angles(self, theta: ArrayLike) -> PlanarPose:
         theta = np.asarray(theta, dtype=float)
@@ -297,15 +350,20 @@ class ArmKinematics:
         """Configurations placing the tip at ``(r, z)`` of the arm plane with a bucket angle.
 
         The stick is always folded below the boom (theta_stick < 0), the only branch a
-        backhoe's cylinders allow. Unreachable poses get NaN and a reason code.
+        backhoe's cylinders allow. Unreachable poses get NaN and a reason code; a pose with a
+        NaN or infinite input gets ``IK_NON_FINITE``, not a stroke or reach failure.
         """
         r, z, phi3, swing = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (r, z, bucket_angle, swing)))
+        finite = np.isfinite(r) & np.isfinite(z) & np.isfinite(phi3) & np.isfinite(swing)
+        if not finite.all():  # solved at a harmless stand-in, then coded and set to NaN below
+            r, z, phi3, swing = (np.where(finite, v, 0.0) for v in (r, z, phi3, swing))
         l1, l2, l3 = self.link_lengths
         pin = np.stack([r - l3 * np.cos(phi3), z - l3 * np.sin(phi3)], axis=-1) - self.geometry.boom_foot
         dist2 = np.sum(pin**2, axis=-1)
         cos2 = (dist2 - l1**2 - l2**2) / (2 * l1 * l2)
         code = np.zeros(r.shape, dtype=np.int8)
-        code[np.abs(cos2) > 1.0] = IK_OUT_OF_REACH
+        code[~finite] = IK_NON_FINITE
+        code[(code == IK_OK) & (np.abs(cos2) > 1.0)] = IK_OUT_OF_REACH
         theta2 = -np.arccos(np.clip(cos2, -1.0, 1.0))
         theta1 = np.arctan2(pin[..., 1], pin[..., 0]) - np.arctan2(l2 * np.sin(theta2), l1 + l2 * np.cos(theta2))
         theta3 = (phi3 - theta1 - theta2 + np.pi) % (2 * np.pi) - np.pi

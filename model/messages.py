@@ -8,6 +8,7 @@ backends produce them, behaviours and plugins consume them.
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,9 +19,23 @@ from .frames import BasePose, Transform
 FloatArray = NDArray[np.float64]
 
 
+#: the signal groups of a :class:`MachineState` that carry their own time stamp: the swing encoder
+#: (``q[0]``, ``q_rate[0]``), the link IMUs behind the joint angles (``q[1:]``, ``q_rate[1:]``), the
+#: pressure sensors and the crawler's pose (odometry, ``moving_base``)
+SIGNAL_GROUPS = ("swing", "joints", "pressures", "base")
+
+
 @dataclass(frozen=True)
 class MachineState:
-    """What the machine's proprioceptive sensors say, at one instant."""
+    """What the machine's proprioceptive sensors say, at one instant.
+
+    ``time`` is the state's own time; ``stamps`` say when each signal group (:data:`SIGNAL_GROUPS`)
+    was last sampled, so a consumer can tell a sensor that stopped delivering from one that
+    delivers the same value. ``q_valid`` and ``pressures_valid`` are the sensors' own word on
+    each value (a status bit, the input's range check: a 4-20 mA loop below its live zero is a
+    wire break). Backends that know neither leave the defaults: every group sampled at ``time``,
+    every value valid.
+    """
 
     time: float  # s, backend clock
     q: FloatArray  # (4,) swing [rad] and boom, stick, bucket cylinder lengths [m]
@@ -28,6 +43,25 @@ class MachineState:
     pressures: FloatArray  # (4, 2) extend/retract side pressure per actuator [Pa]
     base: BasePose = field(default_factory=BasePose)
     moving_base: bool = False  # the crawler is driving
+    #: machine time of the newest sample per signal group [s]; a group left out was sampled at ``time``
+    stamps: Mapping[str, float] = field(default_factory=dict)
+    #: (4,) whether the sensor behind each of ``q``/``q_rate`` vouches for it; None: all valid
+    q_valid: NDArray[np.bool_] | None = None
+    #: (4, 2) whether each pressure sensor vouches for its reading; None: all valid
+    pressures_valid: NDArray[np.bool_] | None = None
+
+    def stamp(self, group: str) -> float:
+        """When signal group ``group`` (one of :data:`SIGNAL_GROUPS`) was last sampled [s]."""
+        return float(self.stamps.get(group, self.time))
+
+    def q_validity(self) -> NDArray[np.bool_]:
+        """(4,) validity of ``q`` and ``q_rate`` (all True when the backend gives none)."""
+        return np.ones(4, dtype=bool) if self.q_valid is None else np.asarray(self.q_valid, dtype=bool)
+
+    def pressure_validity(self) -> NDArray[np.bool_]:
+        """(4, 2) validity of ``pressures`` (all True when the backend gives none)."""
+        return (np.ones((4, 2), dtype=bool) if self.pressures_valid is None
+                else np.asarray(self.pressures_valid, dtype=bool))
 
 
 @dataclass(frozen=True)

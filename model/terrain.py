@@ -134,6 +134,8 @@ def heights(spec: TerrainSpec, x: ArrayLike, y: ArrayLike) -> FloatArray:
         xs, ys = grid.x_centres(), grid.y_centres()
         cx, cy = np.clip(x, xs[0], xs[-1]), np.clip(y, ys[0], ys[-1])
         return grid.sample(values, np.stack(np.broadcast_arrays(cx, cy), axis=-1))
+    if callable(spec):  # z(x, y): a target raised over hard ground (model.hard_ground.FlooredTarget), a function
+        return np.broadcast_to(np.asarray(spec(x, y), dtype=float), np.broadcast(x, y).shape)
     raise TypeError(f"unknown terrain {spec!r}")
 
 

@@ -11,15 +11,22 @@ People write mission and machine files by hand, so a mistake must come back as
 * lets callers add their own semantic checks, located by data path, through
   :class:`ConfigError`.
 
-Duplicate keys, which PyYAML silently overwrites, are reported as errors.
+Duplicate keys, which PyYAML silently overwrites, are reported as errors. Files that
+would hang or crash a YAML loader are refused with a located message too: aliases that
+expand to more than :data:`MAX_NODES` values (a "billion laughs"), recursive aliases,
+nesting deeper than :data:`MAX_DEPTH`, characters YAML does not allow (control
+characters), bytes that are not UTF-8, values a tag cannot be read as (``!!int x``,
+``2001-13-45``) and files with nothing in them.
 """
 
 from __future__ import annotations
 
 import difflib
+import re
+import sys
 import types
 import typing
-from collections.abc import Iterable, Sequence
+from collections.abc import Hashable, Iterable, Iterator, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -29,6 +36,19 @@ import yaml
 
 DataPath = tuple[str | int, ...]
 ModelT = TypeVar("ModelT", bound=pydantic.BaseModel)
+
+#: most values (keys, scalars, lists, mappings) a file may hold once its aliases are expanded: the
+#: largest shipped file, the HX300 machine, holds 475 and a mission with its machine and tree inline
+#: about 1,200; an alias bomb ("billion laughs", 9 anchors of 9 aliases) would expand to 387 million
+MAX_NODES = 50_000
+#: deepest nesting of lists and mappings a file may have: the default tree written as a ``tree:``
+#: section is 40 deep; much deeper would overflow the recursion of the parser and of the checks
+MAX_DEPTH = 100
+#: largest file read [bytes]: PyYAML reads about 60 kB a second here, and the largest shipped file
+#: is under 10 kB; a file far larger is not a mission (a height map's CSV, a log) and would take minutes
+MAX_FILE_BYTES = 1 << 20
+#: line breaks as YAML counts them (for locating a position given as a character offset)
+_BREAKS = re.compile("\r\n|[\n\r\x85\u2028\u2029]")
 
 
 @dataclass(frozen=True)
@@ -43,7 +63,8 @@ class Located:
 
     def __str__(self) -> str:
         where = format_path(self.path) or "(top level)"
-        return f"{self.file}:{self.line}:{self.column}: {where}: {self.message}"
+        message = self.message.replace("\r", "\\r").replace("\n", "\\n")  # one message, one line
+        return f"{self.file}:{self.line}:{self.column}: {where}: {message}"
 
 
 class ConfigError(Exception):
@@ -55,14 +76,21 @@ class ConfigError(Exception):
 
 
 def format_path(path: DataPath) -> str:
-    """``("plugins", "mapping", 0, "cell")`` -> ``plugins.mapping[0].cell``."""
+    """``("plugins", "mapping", 0, "cell")`` -> ``plugins.mapping[0].cell``; a key that would not show
+    (empty, blank, padded or with a line break) is quoted: ``site.' '``."""
     text = ""
     for part in path:
         if isinstance(part, int):
             text += f"[{part}]"
         else:
-            text += f".{part}" if text else str(part)
+            name = str(part)
+            if not name.strip() or name != name.strip() or not name.isprintable():
+                name = repr(name)
+            text += f".{name}" if text else name
     return text
+
+
+Marks = MutableMapping[DataPath, tuple[int, int]]
 
 
 @dataclass
@@ -71,8 +99,8 @@ class LocatedData:
 
     file: str
     data: Any
-    key_marks: dict[DataPath, tuple[int, int]] = field(default_factory=dict)
-    value_marks: dict[DataPath, tuple[int, int]] = field(default_factory=dict)
+    key_marks: Marks = field(default_factory=dict)
+    value_marks: Marks = field(default_factory=dict)
 
     def locate(self, path: DataPath, *, key: bool = False, message: str) -> Located:
         """A message at ``path``; falls back to the nearest enclosing place that exists."""
@@ -88,24 +116,151 @@ class LocatedData:
             probe = probe[:-1]
 
     def sub(self, path: DataPath) -> "LocatedData":
-        """The located data below ``path`` (paths re-rooted), e.g. for a nested section."""
-        n = len(path)
+        """The located data below ``path`` (paths re-rooted), e.g. for a nested section.
+
+        Its marks are views of these (:class:`_SubMarks`), not copies: the tree parser takes a
+        section per node, and copying every mark each time made a tree's parse quadratic.
+        """
         value = self.data
         for part in path:
             value = value[part]
-        return LocatedData(
-            self.file,
-            value,
-            {p[n:]: m for p, m in self.key_marks.items() if p[:n] == tuple(path)},
-            {p[n:]: m for p, m in self.value_marks.items() if p[:n] == tuple(path)},
-        )
+        return LocatedData(self.file, value, _SubMarks(self.key_marks, path), _SubMarks(self.value_marks, path))
 
 
-def parse_yaml(text: str, file: str = "<string>") -> LocatedData:
-    """Parse YAML text into :class:`LocatedData`; syntax errors become :class:`ConfigError`."""
-    loader = yaml.SafeLoader(text)
+class _SubMarks(MutableMapping[DataPath, tuple[int, int]]):
+    """The marks of a table below ``prefix``, re-rooted: looked up in the table, read-only."""
+
+    def __init__(self, table: Marks, prefix: DataPath):
+        if isinstance(table, _SubMarks):  # a section of a section: one lookup, not a chain
+            table, prefix = table._table, table._prefix + tuple(prefix)
+        self._table, self._prefix = table, tuple(prefix)
+
+    def __getitem__(self, path: DataPath) -> tuple[int, int]:
+        return self._table[self._prefix + tuple(path)]
+
+    def __contains__(self, path: object) -> bool:
+        return isinstance(path, tuple) and self._prefix + path in self._table
+
+    def __iter__(self) -> Iterator[DataPath]:
+        n = len(self._prefix)
+        return iter([p[n:] for p in self._table if p[:n] == self._prefix])
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+    def __bool__(self) -> bool:
+        return self._prefix in self._table or any(True for _ in self)
+
+    def __setitem__(self, path: DataPath, mark: tuple[int, int]) -> None:
+        raise TypeError("the marks of a section are read-only")
+
+    def __delitem__(self, path: DataPath) -> None:
+        raise TypeError("the marks of a section are read-only")
+
+
+class _Refused(yaml.MarkedYAMLError):
+    """A file the loader will not compose (too many values once expanded, a recursive alias, too deep)."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader composing under limits, so that no file can make it hang or overflow the stack.
+
+    Counts, while composing, how many values the document holds once every alias is expanded
+    (an alias adds the whole of what it refers to, so nested anchors multiply) and refuses at
+    the alias that goes past :data:`MAX_NODES` — before anything is expanded; likewise nesting
+    deeper than :data:`MAX_DEPTH`, as written or through aliases. An alias to a list or mapping
+    that is still being composed (``&a [*a]``) is refused too: the data would contain itself.
+    """
+
+    def __init__(self, text: str):
+        super().__init__(text)
+        self._shape: dict[yaml.Node, tuple[int, int]] = {}  # each composed node: (values, depth) once expanded
+        self._expanded = 0
+        self._depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        mark = self.peek_event().start_mark
+        if self.check_event(yaml.AliasEvent):
+            node = super().compose_node(parent, index)
+            shape = self._shape.get(node)
+            if shape is None:
+                raise _Refused(None, None, f"the alias *{self._anchor_of(node)} refers to a value that contains "
+                                           f"it (a recursive structure)", mark)
+            self._count(shape[0], mark)
+            return node
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise _Refused(None, None, f"lists and mappings nested more than {MAX_DEPTH} deep", mark)
+        node = super().compose_node(parent, index)
+        self._depth -= 1
+        if isinstance(node, yaml.SequenceNode):
+            children = [self._shape[child] for child in node.value]
+        elif isinstance(node, yaml.MappingNode):
+            children = [self._shape[part] for pair in node.value for part in pair]
+        else:
+            children = []
+        depth = 1 + max((d for _, d in children), default=0)
+        if depth > MAX_DEPTH:
+            raise _Refused(None, None, f"lists and mappings nested more than {MAX_DEPTH} deep once the aliases in "
+                                       f"this value are expanded", mark)
+        self._shape[node] = (1 + sum(n for n, _ in children), depth)
+        self._count(1, mark)
+        return node
+
+    def fetch_flow_sequence_start(self) -> None:
+        self._flow_limit()
+        super().fetch_flow_sequence_start()
+
+    def fetch_flow_mapping_start(self) -> None:
+        self._flow_limit()
+        super().fetch_flow_mapping_start()
+
+    def _flow_limit(self) -> None:
+        """Refuse deep ``[[[...`` while scanning: PyYAML's scanner takes time quadratic in the nesting of a line."""
+        if self.flow_level >= MAX_DEPTH:
+            raise _Refused(None, None, f"lists and mappings nested more than {MAX_DEPTH} deep", self.get_mark())
+
+    def _count(self, added: int, mark: yaml.Mark) -> None:
+        self._expanded += added
+        if self._expanded > MAX_NODES:
+            raise _Refused(None, None, f"the aliases expand the file to more than {MAX_NODES:,} values (anchors "
+                                       f"holding aliases of other anchors multiply: a 'billion laughs')", mark)
+
+    def _anchor_of(self, node: yaml.Node) -> str:
+        return next((name for name, anchored in self.anchors.items() if anchored is node), "?")
+
+
+def _position(text: str, offset: int) -> tuple[int, int]:
+    """1-based line and column of a character offset, counting line breaks as YAML does."""
+    breaks = list(_BREAKS.finditer(text, 0, offset))
+    start = breaks[-1].end() if breaks else 0
+    return len(breaks) + 1, offset - start + 1
+
+
+def _empty(node: yaml.Node | None) -> bool:
+    """Whether a document holds nothing: no node, or a bare ``---`` (an empty plain scalar)."""
+    return node is None or (isinstance(node, yaml.ScalarNode) and node.value == "" and not node.style
+                            and node.tag == "tag:yaml.org,2002:null")
+
+
+def parse_yaml(text: str, file: str = "<string>", *, allow_empty: bool = True) -> LocatedData:
+    """Parse YAML text into :class:`LocatedData`; syntax errors become :class:`ConfigError`.
+
+    An empty document (nothing but comments and blank lines) is ``{}``, or with
+    ``allow_empty=False`` the one error "the file is empty".
+    """
+    loader: _BoundedLoader | None = None
     try:
+        loader = _BoundedLoader(text)  # checks every character at once (ReaderError)
         node = loader.get_single_node()
+    except yaml.reader.ReaderError as exc:  # a control character or another one YAML does not allow
+        line, column = _position(text, exc.position)
+        code = exc.character if isinstance(exc.character, int) else ord(exc.character)
+        raise ConfigError([Located(file, line, column, (), f"the character U+{code:04X} is not allowed in YAML "
+                                                           f"(a control character); remove it")]) from None
+    except _Refused as exc:
+        mark = exc.problem_mark
+        raise ConfigError([Located(file, mark.line + 1, mark.column + 1, (), f"refused: {exc.problem}")]) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, column = (mark.line + 1, mark.column + 1) if mark else (1, 1)
@@ -113,31 +268,45 @@ def parse_yaml(text: str, file: str = "<string>") -> LocatedData:
         if exc.context:
             problem = f"{problem} ({exc.context})"
         raise ConfigError([Located(file, line, column, (), f"YAML syntax error: {problem}")]) from None
-    except yaml.YAMLError as exc:  # pragma: no cover - reader errors (bad encoding)
+    except yaml.YAMLError as exc:  # pragma: no cover - the reader's and composer's errors are caught above
         raise ConfigError([Located(file, 1, 1, (), f"YAML error: {exc}")]) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     located = LocatedData(file, None)
     errors: list[Located] = []
-    if node is not None:
-        located.data = _convert(node, (), located, loader, errors)
-    else:
+    if _empty(node):
+        if not allow_empty:
+            raise ConfigError([Located(file, 1, 1, (), "the file is empty")])
         located.data = {}
+    else:
+        located.data = _convert(node, (), located, loader, errors)
     if errors:
         raise ConfigError(errors)
     return located
 
 
 def read_yaml(path: str | Path) -> LocatedData:
-    """Read and parse a YAML file; a missing or unreadable file is a located error too."""
+    """Read and parse a YAML file; a missing, unreadable or empty file is a located error too."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as stream:  # no more than the limit: a device such as /dev/zero never ends
+            raw = stream.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ConfigError([Located(str(path), 1, 1, (), "file not found")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise ConfigError([Located(str(path), 1, 1, (), f"cannot read file: {exc}")]) from None
-    return parse_yaml(text, str(path))
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError([Located(str(path), 1, 1, (), f"the file is larger than {MAX_FILE_BYTES >> 20} MiB, the "
+                                                        f"most earthcut reads as YAML (is it a mission?)")])
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:  # located at the first byte that is not UTF-8
+        before = raw[:exc.start].decode("utf-8")
+        line, column = _position(before, len(before))
+        raise ConfigError([Located(str(path), line, column, (), f"cannot read file: {exc}")]) from None
+    # universal newlines, as text mode reads a file
+    return parse_yaml(text.replace("\r\n", "\n").replace("\r", "\n"), str(path), allow_empty=False)
 
 
 def _mark(node: yaml.Node) -> tuple[int, int]:
@@ -150,8 +319,10 @@ def _convert(node: yaml.Node, path: DataPath, out: LocatedData, loader: yaml.Saf
     if isinstance(node, yaml.MappingNode):
         result: dict[Any, Any] = {}
         for key_node, value_node in _merged_pairs(node):
-            key = loader.construct_object(key_node, deep=True)
-            if isinstance(key, (list, dict)):
+            key = _construct(key_node, path, out, loader, errors)
+            if key is _UNREADABLE:
+                continue
+            if isinstance(key, (list, dict)) or not isinstance(key, Hashable):  # e.g. a !!set
                 line, col = _mark(key_node)
                 errors.append(Located(out.file, line, col, path, "mapping keys must be scalars"))
                 continue
@@ -166,7 +337,43 @@ def _convert(node: yaml.Node, path: DataPath, out: LocatedData, loader: yaml.Saf
         return result
     if isinstance(node, yaml.SequenceNode):
         return [_convert(child, path + (i,), out, loader, errors) for i, child in enumerate(node.value)]
-    return loader.construct_object(node, deep=True)
+    return _construct(node, path, out, loader, errors)
+
+
+#: stands for a value that could not be read (its error is already recorded)
+_UNREADABLE = object()
+
+
+def _construct(node: yaml.Node, path: DataPath, out: LocatedData, loader: yaml.SafeLoader,
+               errors: list[Located]) -> Any:
+    """The Python value of a scalar (or of a key) node; a value its tag cannot make is a located error.
+
+    PyYAML's constructors raise what Python raises on the text: ``ValueError`` for
+    ``2001-13-45`` (a date by its form) or a 5,000-digit integer, ``KeyError`` for
+    ``!!bool maybe``, ``AttributeError`` for ``!!timestamp x``; an unknown tag is a
+    ``ConstructorError``.
+    """
+    try:
+        return loader.construct_object(node, deep=True)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or node.start_mark
+        problem = exc.problem or "cannot read this value"
+        errors.append(Located(out.file, mark.line + 1, mark.column + 1, path, f"YAML error: {problem}"))
+    except (ValueError, TypeError, KeyError, AttributeError, OverflowError) as exc:
+        line, col = _mark(node)
+        tag = node.tag.rsplit(":", 1)[-1] if node.tag.startswith("tag:yaml.org,2002:") else node.tag
+        if isinstance(node, yaml.ScalarNode):
+            text = node.value if len(node.value) <= 40 else f"{node.value[:20]}... ({len(node.value)} characters)"
+            what = repr(text)
+        else:
+            what = "this value"
+        reason = ""
+        if isinstance(exc, ValueError) and "digits" in str(exc) and tag == "int":
+            reason = f": more than {sys.get_int_max_str_digits()} digits"
+        elif isinstance(exc, ValueError):
+            reason = f": {exc}"
+        errors.append(Located(out.file, line, col, path, f"cannot read {what} as a YAML {tag}{reason}"))
+    return _UNREADABLE
 
 
 def _merged_pairs(node: yaml.MappingNode) -> list[tuple[yaml.Node, yaml.Node]]:
@@ -225,6 +432,8 @@ def locate_validation_errors(model: type[pydantic.BaseModel], located: LocatedDa
             # Point at the mapping that lacks the field; name the field in the path.
             missing.append(located.locate(path + absent, message="required field is missing"))
             continue
+        elif kind == "union_tag_invalid":  # an unknown ``kind:``: the did-you-mean of an unknown key
+            entry = located.locate(path + absent, message=_describe(error) + _tag_suggestion(error))
         else:
             entry = located.locate(path + absent, message=_describe(error))
         signature = (entry.path, entry.message)
@@ -273,6 +482,14 @@ def _has(node: Any, part: str | int) -> bool:
     if isinstance(node, dict):
         return part in node
     return isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node)
+
+
+def _tag_suggestion(error: dict[str, Any]) -> str:
+    """``; did you mean 'slope'?`` for a discriminator value (``kind: slop``) close to an expected one."""
+    context = error.get("ctx") or {}
+    expected = re.findall(r"'((?:[^'\\]|\\.)*)'", str(context.get("expected_tags", "")))
+    close = difflib.get_close_matches(str(context.get("tag", "")), expected, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def _describe(error: dict[str, Any]) -> str:

@@ -11,7 +11,7 @@ machine model and a validated config. Each family adds its own few methods in
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict
 
@@ -37,3 +37,20 @@ class Plugin:
     def __init__(self, machine: Machine, config: PluginConfig | None = None):
         self.machine = machine
         self.config = config if config is not None else self.Config()
+
+    # -- checkpoint and resume
+    #: the attributes that carry what the plugin learnt during a mission (a map's cells), saved in a
+    #: checkpoint and put back on resume; everything else is rebuilt from the machine and config
+    resume_fields: ClassVar[tuple[str, ...]] = ()
+
+    def state_dict(self) -> dict[str, Any]:
+        """What must survive a resume (:attr:`resume_fields`); empty for a plugin that learns nothing."""
+        return {name: getattr(self, name) for name in self.resume_fields}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Put back a :meth:`state_dict` saved by the same plugin."""
+        unknown = sorted(set(state) - set(self.resume_fields))
+        if unknown:
+            raise ValueError(f"plugin {self.name!r} does not save {', '.join(unknown)}")
+        for name, value in state.items():
+            setattr(self, name, value)

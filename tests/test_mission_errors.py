@@ -133,3 +133,74 @@ def test_the_old_slope45_dump_site_is_refused_inside_the_tail_swing_envelope(tmp
         assert (f"{path}:{line}:12: dump_site.radius: the dump area comes within {distance} m of base_locations[{i}]'s "
                 f"swing axis") in err, err
     assert "make the radius at most 1.30 m" in err
+
+
+QUICK = Path(__file__).parents[1] / "missions" / "quick.yaml"
+
+
+@pytest.mark.parametrize("old, new, where, suggestion", [
+    ("ground: {kind: slope,", "ground: {kind: slop,", "site.ground", "did you mean 'slope'?"),
+    ("target: {kind: plane,", "target: {kind: plain,", "target", "did you mean 'plane'?"),
+    ("roi: {kind: rectangle,", "roi: {kind: rectangel,", "roi", "did you mean 'rectangle'?"),
+    ("backend: {kind: sim}", "backend: {kind: sm}", "backend.kind", "did you mean 'sim'?"),
+])
+def test_an_unknown_kind_gets_a_did_you_mean(tmp_path, capsys, old, new, where, suggestion):
+    text = QUICK.read_text()
+    assert old in text
+    path = tmp_path / "kind.yaml"
+    path.write_text(text.replace(old, new))
+    line = next(i for i, row in enumerate(text.splitlines(), 1) if old in row)
+    rc, _, err = validate(capsys, path)
+    assert rc == 2
+    [message] = err.splitlines()
+    assert message.startswith(f"{path}:{line}:") and f": {where}: " in message, message
+    assert message.endswith(suggestion) or f"; {suggestion};" in message, message
+
+
+def test_an_unknown_kind_far_from_any_gets_no_suggestion(tmp_path, capsys):
+    path = tmp_path / "kind.yaml"
+    path.write_text(QUICK.read_text().replace("target: {kind: plane,", "target: {kind: volcano,"))
+    rc, _, err = validate(capsys, path)
+    assert rc == 2 and "Input tag 'volcano'" in err and "did you mean" not in err
+
+
+@pytest.mark.parametrize("text", ["", "# nothing but a comment\n\n"])
+def test_an_empty_file_is_one_message(tmp_path, capsys, text):
+    path = tmp_path / "empty.yaml"
+    path.write_text(text)
+    rc, out, err = validate(capsys, path)
+    assert (rc, out, err) == (2, "", f"{path}:1:1: (top level): the file is empty\n")
+
+
+def test_a_control_character_is_a_located_mistake_not_an_internal_error(tmp_path, capsys):
+    path = tmp_path / "bell.yaml"
+    text = QUICK.read_text().replace("name: quick", "name: qu\aick")
+    path.write_text(text)
+    line = text.splitlines().index("name: qu\aick") + 1
+    rc, _, err = validate(capsys, path)
+    assert rc == 2
+    assert err == (f"{path}:{line}:9: (top level): the character U+0007 is not allowed in YAML (a control character); "
+                   f"remove it\n")
+
+
+@pytest.mark.parametrize("old, new, fragment", [
+    ("depth: 2.0, width: 2.0}", "depth: 2.0, width: 2e9}",
+     "roi: the ROI spans 2 m along x and 2e+09 m along y; at most 200 m either way can be checked"),
+    ("  - {x: 0.0, y: 0.0}\n", "  - {x: 0.0, y: 0.0}\n  - {x: 123456789012345, y: 0.0}\n",
+     "base_locations[1]: base location (1.23457e+14, 0) lies outside the site area"),
+    ("  - {x: 0.0, y: 0.0}\n", "  - {x: 0.0, y: 0.0}\n  - {x: -1e308, y: 0.0}\n",
+     "base_locations[1]: base location (-1e+308, 0) lies outside the site area"),
+    ("cell: 0.1", "cell: 1e-320", "site.cell: the site area is more than 1e308 cells at 9.99989e-321 m"),
+])
+def test_a_mistyped_size_is_refused_at_once_not_sampled(tmp_path, capsys, old, new, fragment):
+    """Sizes the checks would sample every few decimetres (memory errors, minutes) or divide by (cell**2 == 0)."""
+    import time
+
+    text = QUICK.read_text()
+    assert old in text
+    path = tmp_path / "size.yaml"
+    path.write_text(text.replace(old, new))
+    start = time.perf_counter()
+    rc, _, err = validate(capsys, path)
+    assert time.perf_counter() - start < 2.0
+    assert rc == 2 and "internal error" not in err and fragment in err, err

@@ -93,6 +93,30 @@ def test_angles_are_degrees_in_files_and_radians_inside(tmp_path):
     assert m.spec.site.ground.angle == pytest.approx(math.radians(10))
 
 
+@pytest.mark.parametrize("yaw", ["400", "-361", "360.5", "1e9"])
+def test_a_yaw_out_of_range_is_refused_with_the_range(tmp_path, yaw):
+    """``yaw: 400`` is a mistake (40?), not a heading to wrap: refused where it stands, saying the range."""
+    text = QUICK.replace("  - {x: 0.0, y: 0.0}", f"  - {{x: 0.0, y: 0.0, yaw: {yaw}}}")
+    with pytest.raises(ConfigError) as caught:
+        load_text(tmp_path, text)
+    [message] = caught.value.messages
+    line = text.splitlines().index(f"  - {{x: 0.0, y: 0.0, yaw: {yaw}}}") + 1
+    assert (message.path, message.line, message.column) == (("base_locations", 0, "yaw"), line, 27)
+    assert message.message == f"a heading is from -360 to 360 deg (got {float(yaw):g})"
+
+
+@pytest.mark.parametrize("yaw", [360, -360])
+def test_a_yaw_of_a_whole_turn_loads(tmp_path, yaw):
+    text = QUICK.replace("  - {x: 0.0, y: 0.0}", f"  - {{x: 0.0, y: 0.0, yaw: {yaw}}}")
+    assert load_text(tmp_path, text).spec.base_locations[0].yaw == pytest.approx(math.radians(yaw))
+
+
+def test_the_json_schema_gives_the_yaw_range():
+    yaw = json.loads(schema_json("mission"))["$defs"]
+    [base] = [d for name, d in yaw.items() if name.endswith("BaseLocation")]
+    assert (base["properties"]["yaw"]["minimum"], base["properties"]["yaw"]["maximum"]) == (-360, 360)
+
+
 def test_defaults(tmp_path):
     text = QUICK.replace("backend: {kind: sim}\n", "").replace("  inspection: mvs_two_step\n", "")
     m = load_text(tmp_path, text.split("executive:")[0])

@@ -16,7 +16,7 @@ from earthcut.plugins.planning.astar import path_flow
 from earthcut.plugins.planning.config import PlannerConfig
 from earthcut.plugins.planning.excavation_plane import UNTOUCHED
 from earthcut.plugins.planning.planner import ExcavationPlanner
-from earthcut.plugins.planning.plots import plot_profile
+from earthcut.plugins.planning.plots import plot_profile, profile_figure
 from earthcut.plugins.planning.swept_volume import apply_cut, polyline_bin_min, removed_area
 from earthcut.plugins.planning.time_allocation import allocate
 from earthcut.plugins.planning.waypoints import dump_poses, lift_pose
@@ -326,7 +326,9 @@ def test_lift_pose_leaves_the_convey_a_straight_free_segment(machine, planner):
 # ---------------------------------------------------------------------- plots and the cycle object
 
 
-def test_plot_of_a_profile_is_written(machine, planner, tmp_path):
+def test_plot_of_a_profile_shows_the_plane_the_cut_and_the_bucket(machine, planner, tmp_path):
+    """The PNG is written, and its figure holds the plan's own lines: the ground, target and threshold of the
+    plane, the tip path, the bucket at 8 points of the cut, the arm where the cut ends and the point of attack."""
     hm = flat()
     target = PlaneTerrain(kind="plane", height=-0.8)
     start = machine.kinematics.ik_one(6.0, 4.0, np.radians(-160.0), np.radians(90.0))
@@ -334,6 +336,29 @@ def test_plot_of_a_profile_is_written(machine, planner, tmp_path):
     assert plan.ok, plan.message
     path = plot_profile(machine, plan.plane, plan.profile, tmp_path / "profile.png", plan.selection)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000
+    import matplotlib.pyplot as plt
+
+    fig = profile_figure(machine, plan.plane, plan.profile, plan.selection)
+    try:
+        (ax,) = fig.axes
+        lines = {line.get_label(): line for line in ax.lines}
+        plane, profile = plan.plane, plan.profile
+        for label, values in (("current landscape", plane.current), ("target landscape", plane.target),
+                              ("tip-grading threshold", plane.threshold)):
+            np.testing.assert_array_equal(lines[label].get_xdata(), plane.r)
+            np.testing.assert_array_equal(lines[label].get_ydata(), values)
+        np.testing.assert_allclose(lines["target landscape"].get_ydata(), -0.8)  # the target plane itself
+        np.testing.assert_array_equal(np.column_stack(lines["tip path"].get_data()), profile.tip)
+        shells = [line for line in ax.lines if line.get_color() == "tab:blue"]
+        assert len(shells) == 8 and lines["bucket"] is shells[0]  # the bucket at 8 points along the cut
+        arm = np.column_stack(lines["arm at the end of the cut"].get_data())
+        np.testing.assert_allclose(arm[-1], profile.tip[-1], atol=1e-9)  # the arm ends at the tip's last point
+        np.testing.assert_allclose(np.column_stack(lines["point of attack"].get_data())[0], plan.selection.attack)
+        (removed,) = ax.collections
+        assert removed.get_label() == f"removed {profile.volume:.2f} m$^3$" and profile.volume > 0.3
+        assert ax.get_title() == "Excavation plane at swing 0 deg: normal digging"
+    finally:
+        plt.close(fig)
     whole = plan.trajectory()
     assert whole.duration == pytest.approx(sum(p.duration for p in plan.phases))
     assert [p.label.split(":")[0] for p in plan.phases] == [f"phase {i}" for i in range(1, 6)]

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from earthcut.backends.sim.earthmoving import digging_force
+from earthcut.backends.sim.earthmoving import digging_force, fee
 from earthcut.backends.sim.repose import Repose, relax_arrays
 from earthcut.backends.sim.soil import Edge, SoilModel, deposit_pile, swept_cells
 from earthcut.backends.sim.soil_presets import preset
@@ -215,16 +215,98 @@ def test_scalar_height_is_the_bilinear_sample():
     assert np.array_equal(scalar, terrain.sample(pts[:, 0], pts[:, 1]))
 
 
-def test_digging_resistance_of_the_presets():
-    """The bucket's resistance at 45 deg rake and 1 m/s, empty: the figures docs/sim.md quotes."""
-    width, length = WIDTH, 0.9
-    rake = math.radians(45.0)
-    for name, at_03, at_05 in (("loam", 70e3, 90e3), ("sandy_loam", 115e3, 150e3)):
-        soil = preset(name)
-        shallow = digging_force(soil, 0.3, width, rake, 1.0, 0.0, length)
-        deep = digging_force(soil, 0.5, width, rake, 1.0, 0.0, length)
-        assert math.hypot(shallow.along, shallow.normal) == pytest.approx(at_03, rel=0.1)
-        assert math.hypot(deep.along, deep.normal) == pytest.approx(at_05, rel=0.1)
-        assert digging_force(soil, 0.3, width, rake, 0.2, 0.0, length).along < shallow.along  # slower: less
-        assert digging_force(soil, 0.3, width, rake, 1.0, 0.8, length).along > shallow.along  # fuller: more
-    assert digging_force(preset("loam"), 0.0, width, rake, 1.0, 0.0, length).along == 0.0
+# ---------------------------------------------------------------------- digging resistance, by hand
+
+RAKE = math.radians(45.0)
+BUCKET_LENGTH = 0.9
+EDGE = 0.08  # the lip and teeth's frontal thickness the simulator assumes for its penetration term [m] [E]
+BETAS = np.radians(np.arange(1.0, 89.0, 0.001))  # failure-plane angles tried: 0.001 deg apart
+
+
+def reece_factors(rho: float, phi: float, delta: float, beta: np.ndarray) -> dict[str, np.ndarray]:
+    """The FEE's N factors in closed form (Reece 1965; McKyes 1985; ../shared/reference/machine-data.md),
+    with D = cos(rho + delta) + sin(rho + delta) cot(beta + phi); ``acc`` is McKyes' inertia factor."""
+    cot = lambda a: 1.0 / np.tan(a)  # noqa: E731
+    d = np.cos(rho + delta) + np.sin(rho + delta) * cot(beta + phi)
+    return {"gamma": (cot(rho) + cot(beta)) / (2.0 * d), "c": (1.0 + cot(beta) * cot(beta + phi)) / d,
+            "q": (cot(rho) + cot(beta)) / d, "a": (1.0 - cot(rho) * cot(beta + phi)) / d,
+            "acc": (np.tan(beta) + cot(beta + phi)) / (d * (1.0 + np.tan(beta) * cot(rho)))}
+
+
+def fee_by_hand(soil, depth: float, q: float = 0.0, speed: float = 0.0) -> tuple[float, float]:
+    """P = w (gamma d^2 N_gamma + c d N_c + c_a d N_a + q d N_q + gamma v^2 / g d N_acc), least over beta [N, deg]."""
+    n = reece_factors(RAKE, math.radians(soil.friction_deg), math.radians(soil.wall_friction_deg), BETAS)
+    gamma, c, ca = soil.unit_weight_kn * 1e3, soil.cohesion_kpa * 1e3, soil.adhesion_kpa * 1e3
+    p = WIDTH * (gamma * depth**2 * n["gamma"] + c * depth * n["c"] + ca * depth * n["a"] + q * depth * n["q"]
+                 + gamma * speed**2 / 9.81 * depth * n["acc"])
+    p = np.where((n["gamma"] > 0) & np.isfinite(p) & (p > 0), p, np.inf)
+    k = int(np.argmin(p))
+    return float(p[k]), math.degrees(BETAS[k])
+
+
+def bucket_by_hand(soil, depth: float, bucket: float, speed: float) -> tuple[float, float]:
+    """What the simulator adds to the FEE for a bucket (backends/sim/earthmoving.py's docstring), by hand:
+    surcharge q = gamma V / (w L) from the soil inside; the edge pushed through the soil at its bearing
+    capacity w t (c N_c + gamma d N_q) with Prandtl's N_q = e^(pi tan phi) tan^2(45 + phi/2),
+    N_c = (N_q - 1) cot phi; the fill dragged along the shell gamma V tan delta; and 30 % more per m/s.
+    P acts at delta from the blade's normal: along = P sin(rho + delta) + penetration + fill, normal = P
+    cos(rho + delta). Returns (along, normal) [N]."""
+    gamma, c = soil.unit_weight_kn * 1e3, soil.cohesion_kpa * 1e3
+    phi, delta = math.radians(soil.friction_deg), math.radians(soil.wall_friction_deg)
+    p, _ = fee_by_hand(soil, depth, gamma * bucket / (WIDTH * BUCKET_LENGTH), speed)
+    n_q = math.exp(math.pi * math.tan(phi)) * math.tan(math.pi / 4 + phi / 2) ** 2
+    n_c = (n_q - 1.0) / math.tan(phi)
+    penetration = WIDTH * EDGE * (c * n_c + gamma * depth * n_q)
+    fill = gamma * bucket * math.tan(delta)
+    rate = 1.0 + 0.3 * speed
+    return rate * (p * math.sin(RAKE + delta) + penetration + fill), rate * p * math.cos(RAKE + delta)
+
+
+#: The hand calculation written out, w = 1.45 m, rho = 45 deg (kN and deg, as the functions above give them).
+#: loam: gamma 15 kN/m^3, c 20 kPa, c_a 8 kPa, phi 20 deg, delta 10 deg. At d = 0.3 m the least P is at
+#:   beta = 44.09 deg, where N_gamma = 1.046, N_c = 1.546, N_a = 0.529:
+#:   P = 1.45 (15 x 0.3^2 x 1.046 + 20 x 0.3 x 1.546 + 8 x 0.3 x 0.529) = 1.45 (1.412 + 9.273 + 1.270) = 17.34 kN.
+#:   Prandtl: N_q = e^(pi tan 20) tan^2 55 = 6.399, N_c = 5.399 / tan 20 = 14.83; penetration =
+#:   1.45 x 0.08 (20 x 14.83 + 15 x 0.3 x 6.399) = 37.76 kN; along = 17.34 sin 55 + 37.76 = 51.96 kN,
+#:   normal = 17.34 cos 55 = 9.94 kN.
+#: sandy loam: gamma 15, c 10, c_a 4, phi 35, delta 22: at d = 0.3 m beta = 33.14 deg, N_gamma = 1.666,
+#:   N_c = 2.124, N_a = 0.788: P = 1.45 (2.249 + 6.372 + 0.946) = 13.87 kN; N_q = 33.30, N_c = 46.12.
+HAND = [  # soil, depth [m], bucket soil [m^3], speed [m/s], P [kN], beta [deg], along [kN], normal [kN]
+    ("loam", 0.3, 0.0, 0.0, 17.34, 44.09, 51.96, 9.94),
+    ("loam", 0.5, 0.0, 0.0, 31.17, 44.06, 65.51, 17.88),
+    ("loam", 0.3, 0.6, 0.0, 23.61, 43.95, 58.69, 13.54),
+    ("loam", 0.3, 0.0, 1.0, 17.84, 43.82, 68.08, 13.30),  # docs/sim.md: ~70 kN in all
+    ("loam", 0.5, 0.0, 1.0, 32.01, 43.80, 86.07, 23.87),  # ~90 kN
+    ("sandy_loam", 0.3, 0.0, 0.0, 13.87, 33.14, 83.65, 5.42),
+    ("sandy_loam", 0.5, 0.0, 0.0, 26.74, 33.01, 107.09, 10.45),
+    ("sandy_loam", 0.5, 0.6, 0.0, 43.39, 32.61, 126.05, 16.95),
+    ("sandy_loam", 0.3, 0.0, 1.0, 14.43, 32.80, 109.42, 7.33),
+    ("sandy_loam", 0.5, 0.0, 1.0, 27.67, 32.70, 140.32, 14.05),
+]
+
+
+@pytest.mark.parametrize("name, depth, bucket, speed, p_kn, beta_deg, along_kn, normal_kn", HAND)
+def test_digging_resistance_is_the_hand_calculated_fee(name, depth, bucket, speed, p_kn, beta_deg, along_kn,
+                                                       normal_kn):
+    """The simulator's FEE and bucket resistance against the hand calculation above, soil by soil and depth by
+    depth. The written numbers are 4 figures of the calculation (0.1 %); the simulator picks beta on a 0.5 deg
+    grid, which moves the least P by under 0.01 % (it is flat there): 0.1 % allowed."""
+    soil = preset(name)
+    q = soil.gamma * bucket / (WIDTH * BUCKET_LENGTH)
+    p, beta = fee_by_hand(soil, depth, q, speed)
+    along, normal = bucket_by_hand(soil, depth, bucket, speed)
+    assert (p / 1e3, beta) == (pytest.approx(p_kn, abs=0.006), pytest.approx(beta_deg, abs=0.006))
+    assert (along / 1e3, normal / 1e3) == (pytest.approx(along_kn, abs=0.006), pytest.approx(normal_kn, abs=0.006))
+    sim_p, sim_beta = fee(soil, depth, WIDTH, RAKE, speed, q)
+    assert sim_p == pytest.approx(p, rel=1e-3) and abs(math.degrees(sim_beta) - beta) <= 0.5
+    force = digging_force(soil, depth, WIDTH, RAKE, speed, bucket, BUCKET_LENGTH)
+    assert force.along == pytest.approx(along, rel=1e-3) and force.normal == pytest.approx(normal, rel=1e-3)
+
+
+def test_digging_resistance_grows_with_depth_speed_and_fill_and_is_nil_out_of_the_soil():
+    soil = preset("loam")
+    shallow = digging_force(soil, 0.3, WIDTH, RAKE, 1.0, 0.0, BUCKET_LENGTH)
+    assert digging_force(soil, 0.5, WIDTH, RAKE, 1.0, 0.0, BUCKET_LENGTH).along > shallow.along  # deeper: more
+    assert digging_force(soil, 0.3, WIDTH, RAKE, 0.2, 0.0, BUCKET_LENGTH).along < shallow.along  # slower: less
+    assert digging_force(soil, 0.3, WIDTH, RAKE, 1.0, 0.8, BUCKET_LENGTH).along > shallow.along  # fuller: more
+    assert digging_force(soil, 0.0, WIDTH, RAKE, 1.0, 0.0, BUCKET_LENGTH).along == 0.0

@@ -18,7 +18,7 @@ from earthcut.executive.grids import read_grids
 from earthcut.executive.run import run_mission
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
-WALL_FIELDS = {"wall_time_s", "started_at", "timing", "behaviours", "duration", "files"}
+WALL_FIELDS = {"wall_time_s", "started_at", "timing", "behaviours", "duration", "files", "checkpoint"}
 
 pytestmark = pytest.mark.slow
 
@@ -38,8 +38,8 @@ def _run(tmp_path: Path, name: str, replace: dict[str, str] | None = None, seed:
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    return _run(tmp_path_factory.mktemp("quick"), "quick")
+def quick(quick_run):
+    return quick_run  # the session's one uninterrupted quick mission (tests/conftest.py)
 
 
 def test_quick_mission_succeeds_within_tolerance_on_the_true_terrain(quick):
@@ -49,6 +49,7 @@ def test_quick_mission_succeeds_within_tolerance_on_the_true_terrain(quick):
     assert final["mean_abs_m"] <= 0.10
     assert quick["cycles"]["completed"] >= 1
     assert quick["limits"]["max_power_ratio"] <= 1.01 and quick["limits"]["max_flow_ratio"] <= 1.01
+    assert quick["hard_ground"] is None  # no bedrock in this mission: no cut may take soil for rock
 
 
 def test_the_inspection_sees_the_ground_to_a_centimetre_and_passes(quick):

@@ -3,7 +3,8 @@
 Keeps the latest values of each frame the machine sends and builds the state from them
 on demand (once per change): the configuration from the IMUs and the swing encoder
 (:mod:`.arm_sensors`), pressures from the three pressure frames, the crawler's pose
-from the position and travel frames. The live backend and the log replay
+from the position and travel frames; each signal group stamped with the receive time of
+the oldest frame it is built from (``MachineState.stamps``). The live backend and the log replay
 (:func:`~.frame_log.replay`) use this same decoder.
 """
 
@@ -19,7 +20,7 @@ from earthcut.model.messages import MachineState
 from earthcut.model.units import BAR
 
 from .arm_sensors import ArmSensors
-from .protocol import IMU_FRAMES, PRESSURE_SIGNALS, TravelState
+from .protocol import IMU_FRAMES, PRESSURE_FRAMES, PRESSURE_SIGNALS, TravelState
 
 #: frames a MachineState needs
 STATE_FRAMES = (*IMU_FRAMES, "SWING", "PRESSURE_1", "PRESSURE_2", "PRESSURE_3", "TRAVEL_STATUS", "POSITION")
@@ -64,5 +65,9 @@ class StateDecoder:
         travel, position = v["TRAVEL_STATUS"], v["POSITION"]
         base = BasePose(position["X"], position["Y"], travel["Z"], math.radians(travel["Yaw"]))
         time = max(self.times[n] for n in _ARM_FRAMES)
+        t = self.times
+        # each group as old as the oldest frame it is built from (a joint angle needs two IMUs)
+        stamps = {"swing": t["SWING"], "joints": min(t[n] for n in IMU_FRAMES),
+                  "pressures": min(t[n] for n in PRESSURE_FRAMES), "base": min(t["TRAVEL_STATUS"], t["POSITION"])}
         return MachineState(time=time, q=q, q_rate=q_rate, pressures=pressures, base=base,
-                            moving_base=int(travel["State"]) == TravelState.DRIVING)
+                            moving_base=int(travel["State"]) == TravelState.DRIVING, stamps=stamps)

@@ -14,7 +14,14 @@ One control step (100 Hz by default) does, in order:
    angle-of-repose sweeps (:mod:`.repose`);
 6. the measured state (:mod:`.proprioception`), LiDAR revolutions that completed
    (:mod:`.lidar`), and every ``1/collision_rate`` s a check of boom, stick and upper
-   structure against the ground.
+   structure against the ground;
+7. the monitor (:class:`MeasurementMonitor`) on what step 6 published: stale, invalid or frozen
+   signals, valves that do not follow their commands, a drive that makes no progress — each stops
+   the machine with its code.
+
+Rehearsed faults (the config's ``faults:``, :mod:`.fault_injection`) act in steps 2, 4 and 6,
+where the data is made; the monitor sees only the result. An e-stop cuts the pilot supply off
+in step 4, so even a stuck pilot valve's spool centres.
 
 The stereo camera renders on request (:meth:`SimBackend.capture_stereo`). All
 randomness is drawn from streams of one ``numpy`` seed sequence: two runs with the
@@ -40,8 +47,10 @@ from .arm import ArmFrame, arm_frame, lengths_and_arms
 from .camera import StereoRenderer
 from .config import SimConfig
 from .crawler import DrivePlan, OdometryError, SlippingDrive, settled_tilt
+from .fault_injection import InjectedFaults
 from .hydraulics_sim import ActuatorModel
 from .lidar import LidarSensor, Scatterer, TerrainBlocks
+from .monitor import MeasurementMonitor
 from .loads import LoadModel, pressures_from_torques, rock_force
 from .proprioception import Proprioception
 from .repose import Repose
@@ -133,6 +142,12 @@ class SimBackend(Backend):
         self.blocks = TerrainBlocks(self.terrain) if self.lidars else None
         self.camera = StereoRenderer(sensors.stereo_camera, config.camera) if config.camera.enabled else None
 
+        # -- rehearsed faults (what they do to the data) and the monitor (what the data shows)
+        self.injected = InjectedFaults.from_config(config.faults)
+        self.monitor = (MeasurementMonitor(machine, self.dt, config.monitor,
+                                           {name: 1.0 / lidar.rate for name, lidar in self.lidars.items()})
+                        if config.monitor.enabled else None)
+
         # -- state
         self._step_count = 0
         self._started = False
@@ -141,6 +156,7 @@ class SimBackend(Backend):
         self._faults: list[Fault] = []
         self._command: ActuatorCommand | None = None
         self._pilot: FloatArray | None = None  # (4, 2) bar, in force from a valve controller (pilot mode)
+        self._neutral_since: float | None = 0.0  # since when every spool is centred (None: one is not)
         self._base = site.start  # where the crawler truly is
         self._odometry = site.start  # where its odometry says it is (the same at the start: the site's origin)
         self._drive: SlippingDrive | None = None
@@ -165,6 +181,8 @@ class SimBackend(Backend):
     # ================================================================ lifecycle
 
     def start(self) -> None:
+        if self.monitor is not None:
+            self.monitor.reset(self.now())
         if self._started:
             self._sensing = True
             return
@@ -190,6 +208,8 @@ class SimBackend(Backend):
             if self._pilot is not None:
                 self._pilot = np.zeros((4, 2))
             self._drive = None  # the travel motors are valves too: the crawler halts where it is
+            if self._neutral_since is None:  # the pilot lines drain over a control step, then the spools centre
+                self._neutral_since = self.now() + self.dt
             self.actuators.reset()
             self._sensing = False
         except Exception:  # noqa: BLE001 - stop must never raise
@@ -321,13 +341,26 @@ class SimBackend(Backend):
         self._measured = dataclasses.replace(self._measured, moving_base=True)
 
     def estop(self, reason: str) -> None:
-        self._estopped = True
-        self._command = None
-        self._drive = None
+        """Neutral now and latched: commands and drives dropped, and the pilot supply cut off from the next step
+        on, which drains every pilot line (a stuck pilot valve's too) so the spools centre."""
+        self._latch_estop()
         self._fault(FAULT_ESTOP, "estop", f"emergency stop: {reason}", FaultSeverity.STOP)
 
     def faults(self) -> list[Fault]:
         return list(self._faults)
+
+    def neutral_after_ms(self) -> list[float | None]:
+        """Per fault (as :meth:`faults`): machine time from it until every spool was centred [ms].
+
+        Centred: no spool's effective pilot pressure above its crack pressure (the pilot supply cut, or
+        neutral commands the spools obey), the sim's counterpart of the CAN controller confirming the cut;
+        each spool then closes with its lag (~0.4 s to 1 % from full). A spool still open when :meth:`stop`
+        is called centres one control step later (its pilot line drains). 0 for a fault raised while they
+        already were, None for a warning or while a spool is still open.
+        """
+        since = self._neutral_since
+        return [None if f.severity < FaultSeverity.STOP or since is None else max(since - f.time, 0.0) * 1e3
+                for f in self._faults]
 
     # ================================================================ evaluation
 
@@ -446,11 +479,26 @@ class SimBackend(Backend):
 
     def _measured_state(self) -> MachineState:
         """The measured state from the noise drawn by the last ``_update_kinematics(measure=True)``."""
-        return self.proprio.state(self.now(), self._q_measured, self._q_rate, self._pressures, self._odometry,
-                                  self._drive is not None)
+        state = self.proprio.state(self.now(), self._q_measured, self._q_rate, self._pressures, self._odometry,
+                                   self._drive is not None)
+        return self.injected.measure(state)
 
     def _fault(self, code: int, source: str, message: str, severity: FaultSeverity) -> None:
         self._faults.append(Fault(code=code, source=source, message=message, time=self.now(), severity=severity))
+
+    def _stop_fault(self, code: int, source: str, message: str) -> None:
+        """A stopping fault the backend found itself: recorded, and the e-stop latched (the pilot supply cut)."""
+        self._fault(code, source, f"{message}: machine stopped", FaultSeverity.STOP)
+        self._latch_estop()
+
+    def _latch_estop(self) -> None:
+        """Commands and the drive dropped (the crawler's travel valves neutral: it no longer drives), e-stop latched;
+        the next step cuts the pilot supply off."""
+        self._estopped = True
+        self._command = None
+        if self._drive is not None:
+            self._drive = None
+            self._measured = dataclasses.replace(self._measured, moving_base=False)
 
     def _commanded(self, t: float) -> FloatArray:
         cmd = self._command
@@ -475,7 +523,9 @@ class SimBackend(Backend):
         u_cmd = self._commanded(t)
 
         # crawler
-        if self._drive is not None:
+        if self._drive is not None and self.injected.tracks_blocked(t):
+            self._drive = self._drive.delayed(dt)  # tracks stuck: the drive makes no progress this step
+        elif self._drive is not None:
             tilt = dict(roll=self._base.roll, pitch=self._base.pitch)  # held while driving; settles on arrival
             measured = dict(roll=self._odometry.roll, pitch=self._odometry.pitch)
             self._base = dataclasses.replace(self._drive.true_pose(t + dt), **tilt)
@@ -502,11 +552,15 @@ class SimBackend(Backend):
         load = self.loads.loads(self._frame, tip_velocity, depth, self.soil.bucket, dt=dt)
 
         # valves, pump, motors, physics
-        if self._pilot is not None:
-            pilot = np.zeros((4, 2)) if self._estopped else self._pilot
-            u = self.actuators.step_pilot(pilot, q, self._pressures)
-        else:
-            u = self.actuators.step(u_cmd, q, self._pressures)
+        pilot = self._pilot if self._pilot is not None else self.actuators.pilot_for_command(u_cmd, q)
+        pilot = self.injected.pilot(pilot, t)  # a stuck pilot valve holds its pressure
+        if self._estopped:
+            pilot = np.zeros((4, 2))  # the pilot supply is cut off: every pilot line drains
+        u = self.actuators.step_pilot(pilot, q, self._pressures)
+        if not self.actuators.valves.centred():
+            self._neutral_since = None
+        elif self._neutral_since is None:
+            self._neutral_since = t + dt  # centred over this step
         rates = np.concatenate([u[:1], u[1:] / self._arms])
         # never step past a stroke end: near the bucket linkage's dead points dl/dtheta is small
         theta = self._theta[1:]
@@ -581,7 +635,17 @@ class SimBackend(Backend):
             for name, lidar in self.lidars.items():
                 if self._step_count >= self._next_scan[name]:
                     self._next_scan[name] += self._steps_per_scan(lidar)
-                    self._scans.append(self._scan(name, lidar))
+                    scan = self._scan(name, lidar)  # the sensor spins on: its noise stream as without the fault
+                    if self.injected.delivers_scan(name, now):
+                        self._scans.append(scan)
+                        if self.monitor is not None:
+                            self.monitor.scan(name, now)
+
+        # the monitor, on what was just published (off in pilot mode: there the CAN backend watches the machine)
+        if self.monitor is not None and self._sensing and self._pilot is None and not self._estopped:
+            finding = self.monitor.check(now, self._measured, u_cmd)
+            if finding is not None:
+                self._stop_fault(*finding)
 
     def _rock_contact(self, tip: FloatArray) -> tuple[float, FloatArray]:
         """Penetration of the edge into bedrock (negative: above it) and the rock's normal."""
@@ -666,3 +730,17 @@ class SimBackend(Backend):
             pose, base = self._sensor_pose(name, "measured"), self._odometry
         return LidarScan(sensor=name, time=self.now(), points=points, pose=pose, q=self._measured.q.copy(),
                          base=base)
+
+    # ================================================================ checkpoint
+
+    def snapshot(self) -> bytes:
+        """The whole simulated world as bytes (:mod:`.snapshot`): terrain, soil, machine, streams."""
+        from . import snapshot
+
+        return snapshot.dumps(self)
+
+    def restore(self, data: bytes) -> None:
+        """Continue from a :meth:`snapshot` of a backend built from the same mission and seed."""
+        from . import snapshot
+
+        snapshot.load_into(self, data)

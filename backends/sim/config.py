@@ -8,9 +8,9 @@ Angles are written in degrees (radians once loaded), like every file in earthcut
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from earthcut.backends.base import BackendConfig
 from earthcut.model.units import degrees
@@ -22,6 +22,8 @@ _VALVES = ValveParameters()
 Four = tuple[float, float, float, float]
 
 PresetName = Literal["sandy_loam", "loam", "clay_loam"]
+LidarName = Literal["cabin_lidar", "boom_lidar"]
+ActuatorName = Literal["swing", "boom", "stick", "bucket"]
 
 
 class _Section(BaseModel):
@@ -78,6 +80,87 @@ class OdometrySettings(_Section):
     heading_error: degrees(ge=0, le=20) = Field(0.5, description="heading error at the end of a drive [deg]")
 
 
+# -- raw faults to rehearse (applied by :mod:`.fault_injection`; detected from the data by :mod:`.backend`'s monitor)
+
+AtTime = Annotated[float, Field(ge=0, description="machine time since the run started at which it begins [s]")]
+
+
+class LidarDropout(_Section):
+    """A LiDAR delivers no revolution from ``at_s`` on, for ``duration_s`` (absent: for good)."""
+
+    kind: Literal["lidar_dropout"]
+    sensor: LidarName
+    at_s: AtTime
+    duration_s: Annotated[float, Field(gt=0)] | None = Field(None, description="how long it lasts [s]")
+
+
+class EncoderFreeze(_Section):
+    """The arm's angle sensors (swing encoder and link IMUs) repeat their last sample: ``q`` and ``q_rate``
+    hold bit for bit while their stamps go on advancing (a gateway that keeps sending a hung sensor's value)."""
+
+    kind: Literal["encoder_freeze"]
+    at_s: AtTime
+
+
+class PressureDead(_Section):
+    """Both pressure sensors of ``actuator`` read nothing: 0 bar, flagged invalid (below the 4-20 mA live zero)."""
+
+    kind: Literal["pressure_dead"]
+    actuator: ActuatorName
+    at_s: AtTime
+
+
+class ValveStuck(_Section):
+    """The pilot valve of ``actuator``'s spool sticks where it was: the spool keeps that opening whatever is
+    commanded; only the e-stop's pilot-supply cut-off drains it."""
+
+    kind: Literal["valve_stuck"]
+    actuator: ActuatorName
+    at_s: AtTime
+
+
+class CrawlerStuck(_Section):
+    """The tracks do not move from ``at_s`` on: a drive under way (or started later) makes no progress."""
+
+    kind: Literal["crawler_stuck"]
+    at_s: AtTime
+
+
+FaultSpec = Annotated[Union[LidarDropout, EncoderFreeze, PressureDead, ValveStuck, CrawlerStuck],
+                      Field(discriminator="kind")]
+
+
+class MonitorSettings(_Section):
+    """The backend's checks of its own measurements as they are produced (codes in docs/reliability.md).
+
+    Each finding stops the machine (the e-stop's pilot-supply cut) with its code. Off, a
+    rehearsed fault goes undetected by the backend (for tests of the injection itself).
+    """
+
+    enabled: bool = True
+    lidar_periods: Annotated[float, Field(gt=1, le=100)] = Field(
+        3.0, description="a LiDAR silent for this many revolution periods is lost")
+    stale_periods: Annotated[float, Field(gt=1, le=1000)] = Field(
+        3.0, description="a signal group whose stamp has not advanced for this many control periods is lost")
+    invalid_samples: Annotated[int, Field(ge=1, le=1000)] = Field(
+        3, description="consecutive samples a sensor may flag invalid before it is lost")
+    min_pressure_bar: Annotated[float, Field(ge=0, le=50)] = Field(
+        1.0, description="a pressure reading below this (under the tank pressure every live sensor sees) ...")
+    dead_time: Annotated[float, Field(gt=0, le=10)] = Field(0.3, description="... for this long is a dead sensor [s]")
+    frozen_time: Annotated[float, Field(gt=0, le=10)] = Field(
+        0.3, description="an angle bit for bit the same this long while commanded to move is frozen [s]")
+    valve_tolerance: Annotated[float, Field(gt=0, le=1)] = Field(
+        0.15, description="share of rated speed a joint may move beyond what it is commanded (and the least "
+                          "command whose lack of response is judged)")
+    runaway_time: Annotated[float, Field(gt=0, le=10)] = Field(
+        0.3, description="... for this long before its valve is taken for stuck open [s]")
+    no_response_time: Annotated[float, Field(gt=0, le=10)] = Field(
+        0.5, description="a joint commanded to move that barely does for this long has a valve that does "
+                         "not respond [s]")
+    drive_progress_time: Annotated[float, Field(gt=0, le=600)] = Field(
+        2.0, description="a drive whose odometry has not moved for this long is stuck [s]")
+
+
 class SimConfig(BackendConfig):
     """``SimBackend.Config``."""
 
@@ -125,6 +208,21 @@ class SimConfig(BackendConfig):
         15.0, description="supply-side pressure drop across a fully open valve [bar]")
     noise_seed: int | None = Field(None, description="seed of the sensor noise (default: the run's seed)")
     odometry: OdometrySettings = Field(default_factory=lambda: OdometrySettings())
+
+    # -- faults
+    faults: list[FaultSpec] = Field(
+        default_factory=list, description="raw sensor and actuator faults to rehearse (docs/sim.md)")
+    monitor: MonitorSettings = Field(default_factory=lambda: MonitorSettings())
+
+    @field_validator("faults")
+    @classmethod
+    def _faults_on_enabled_sensors(cls, faults: list, info: ValidationInfo) -> list:
+        """A dropout of a LiDAR the config turns off would rehearse nothing: refused, not ignored."""
+        lidars = info.data.get("lidars") or {}
+        for i, fault in enumerate(faults):
+            if isinstance(fault, LidarDropout) and fault.sensor in lidars and not lidars[fault.sensor].enabled:
+                raise ValueError(f"entry {i}: lidar_dropout of {fault.sensor}, a LiDAR the lidars: section disables")
+        return faults
 
     def soil_parameters(self) -> SoilParameters:
         """The soil with the angle overrides applied."""

@@ -12,6 +12,7 @@ machine knows it, and keeps the true one for evaluation.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -126,6 +127,10 @@ class SlippingDrive:
 
     def done(self, t: float) -> bool:
         return self.plan.done(t)
+
+    def delayed(self, dt: float) -> "SlippingDrive":
+        """The same drive ``dt`` later: what a step with the tracks blocked makes of it (no progress)."""
+        return dataclasses.replace(self, plan=dataclasses.replace(self.plan, t0=self.plan.t0 + dt))
 
 
 #: samples along and across each track's footprint for the settle plane fit

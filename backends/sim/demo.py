@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from earthcut.backends.base import SiteSetup
+from earthcut.model.cli_types import whole, within
 from earthcut.model.machine import Machine, load_machine
 from earthcut.model.messages import ActuatorCommand, MachineState
 from earthcut.model.trajectory import Trajectory
@@ -237,12 +238,17 @@ def save_height_maps(backend: SimBackend, before: FloatArray, out: Path) -> list
     return paths
 
 
+#: the longest demo [s of machine time]: an hour of scripted cycles is already far more than a demo needs
+MAX_DURATION = 3600.0
+
+
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="folder for the height-map images")
-    parser.add_argument("--duration", type=float, default=60.0, help="machine time to run [s]")
+    parser.add_argument("--duration", type=within(0.0, MAX_DURATION, " s"), default=60.0,
+                        help=f"machine time to run, in (0, {MAX_DURATION:g}] s (default 60)")
     parser.add_argument("--soil", default="loam", choices=("sandy_loam", "loam", "clay_loam"))
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=whole(0), default=0, help="seed of the simulator's noise, at least 0")
     parser.add_argument("--no-sensors", action="store_true", help="LiDARs off (faster)")
     args = parser.parse_args(argv)
     config: dict[str, object] = {"soil": args.soil}

@@ -86,12 +86,18 @@ class ActuatorModel:
 
     def step(self, command: FloatArray, q: FloatArray, pressures: FloatArray) -> FloatArray:
         """Actuator velocities for this step from velocity references and the current pressures."""
+        return self.step_pilot(self.pilot_for_command(command, q), q, pressures)
+
+    def pilot_for_command(self, command: FloatArray, q: FloatArray) -> FloatArray:
+        """The pilot pressures ``(4, 2)`` [bar] the sim's valve driver sets for velocity references ``command``:
+        end stops, then all functions slowed alike to the rated speeds, then the valves' nominal inverse.
+        ``step`` is ``step_pilot`` of these; apart, a fault between the two can change what reaches the spools."""
         target = self.end_stop_limit(q, command)
         vmax = self.hyd.velocity_max
         over = float(np.max(np.abs(target) / vmax))
         if over > 1.0:  # all functions slowed alike, as the pump would
             target = target / over
-        return self.step_pilot(self.valves.pilot_for(target), q, pressures)
+        return self.valves.pilot_for(target)
 
     def step_pilot(self, pilot: FloatArray, q: FloatArray, pressures: FloatArray) -> FloatArray:
         """Actuator velocities for this step from pilot pressures ``(4, 2)`` [bar] and the current pressures."""

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from earthcut.model.frames import BasePose
 from earthcut.model.machine import Machine
-from earthcut.model.messages import MachineState
+from earthcut.model.messages import SIGNAL_GROUPS, MachineState
 from earthcut.model.units import BAR
 
 
@@ -75,8 +75,14 @@ class Proprioception:
 
     def state(self, time: float, q_measured: FloatArray, q_rate: FloatArray, pressures: FloatArray,
               base: BasePose, moving: bool) -> MachineState:
-        """The measured state for joint angles from :meth:`draw` (converted to ``q_measured``)."""
+        """The measured state for joint angles from :meth:`draw` (converted to ``q_measured``).
+
+        Every sensor here delivers a sample each control step, valid: each signal group is stamped
+        with ``time``. A rehearsed fault (:mod:`.fault_injection`) changes what is delivered afterwards.
+        """
         noise = self._noise
         rate = q_rate + self.rate_sigma * noise[5:9]
         p = np.maximum(pressures + self.pressure_sigma * noise[9:].reshape(4, 2), 0.0)
-        return MachineState(time=time, q=q_measured, q_rate=rate, pressures=p, base=base, moving_base=moving)
+        return MachineState(time=time, q=q_measured, q_rate=rate, pressures=p, base=base, moving_base=moving,
+                            stamps=dict.fromkeys(SIGNAL_GROUPS, time), q_valid=np.ones(4, dtype=bool),
+                            pressures_valid=np.ones((4, 2), dtype=bool))

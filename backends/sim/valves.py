@@ -115,6 +115,12 @@ class ValveBank:
         self.opening += (target - self.opening) * self.alpha
         return self.opening * self.velocity_max
 
+    def centred(self) -> bool:
+        """Whether every spool is held shut by its centring spring: no effective pilot pressure above its crack
+        pressure, so each spool is closed or closing with its lag (the valves are neutral)."""
+        crack = np.where(self.p_eff >= 0.0, self._db_ext, self._db_ret)
+        return bool(np.all(np.abs(self.p_eff) <= crack))
+
     @property
     def demand(self) -> FloatArray:
         """The spools' present velocity demand [rad/s, m/s]."""

@@ -4,7 +4,10 @@ Each failing check points at the exact item (``base_locations[2]``, ``roi.vertic
 ``dump_site``) and says what would have to change:
 
 * the site grid is of a size the backend can model (at most 25 million cells),
-* the ROI is a proper polygon inside the site area,
+* the ROI is a proper polygon inside the site area, and of a size that can be checked (at
+  most :data:`MAX_ROI_EXTENT` across, a polygonal dump area :data:`MAX_DUMP_EXTENT`): the
+  checks below sample them every few decimetres, so a mistyped size (``width: 2e9``) would
+  otherwise take the loader's memory and time,
 * the ground and the target have a finite height wherever the checks below look,
 * every point of the ROI (its outline, sampled every half metre, and a grid inside)
   can be worked from at least one base location — at the height of both the initial
@@ -29,6 +32,7 @@ import math
 import numpy as np
 
 from earthcut.model.dump_area import SWING_CLEARANCE, can_dump_over, envelope_clearance, polygon_centroid
+from earthcut.model.frames import BasePose
 from earthcut.model.reach import reach, sample_outline
 from earthcut.model.machine import Machine
 from earthcut.model.terrain import heights
@@ -49,12 +53,21 @@ SAME_PLACE = 0.1
 
 #: largest site grid (rows x columns) a mission may ask for: 500 m x 500 m at 0.1 m
 MAX_SITE_CELLS = 25e6
+#: largest extent of the ROI along site x or y that is checked [m]: a machine reaches about 11 m from a
+#: base location, so 200 m takes dozens of them; the checks sample the ROI every 0.25 m
+MAX_ROI_EXTENT = 200.0
+#: largest extent of a polygonal dump area along site x or y [m]: the largest disc's diameter
+MAX_DUMP_EXTENT = 100.0
+#: points per block when measuring distances to a polygon (an array of points x vertices per block)
+_BLOCK = 20_000
 
 
 def check_mission(spec: Mission, machine: Machine, located: LocatedData) -> list[Located]:
     """Located messages for every failing check (empty when the mission holds together)."""
     checker = _Checker(spec, machine, located)
-    checker.run()
+    # a coordinate of 1e300 overflows a distance to inf: the checks compare it and say so; numpy need not warn
+    with np.errstate(over="ignore", invalid="ignore"):
+        checker.run()
     return checker.errors
 
 
@@ -75,7 +88,7 @@ class _Checker:
         roi_ok = self.roi_shape()
         self.in_site_area()
         self.distinct_bases()
-        if roi_ok:
+        if roi_ok and self.extents_checkable():
             self.crawler_off_roi()
             if self.terrain_defined():
                 self.roi_reach()
@@ -88,9 +101,11 @@ class _Checker:
     def site_size(self) -> bool:
         """The site grid must fit in memory (the backend models every cell)."""
         site = self.spec.site
-        cells = (site.area.x[1] - site.area.x[0]) * (site.area.y[1] - site.area.y[0]) / site.cell**2
+        # per axis first: cell**2 underflows to 0 for a cell of 1e-200 m
+        cells = (site.area.x[1] - site.area.x[0]) / site.cell * ((site.area.y[1] - site.area.y[0]) / site.cell)
         if cells > MAX_SITE_CELLS:
-            self.error(("site", "cell"), f"the site area is {cells / 1e6:.3g} million cells at {site.cell:g} m; at most "
+            count = f"{cells / 1e6:.3g} million" if math.isfinite(cells) else "more than 1e308"
+            self.error(("site", "cell"), f"the site area is {count} cells at {site.cell:g} m; at most "
                                          f"{MAX_SITE_CELLS / 1e6:g} million (a larger cell or a smaller area)")
             return False
         return True
@@ -147,6 +162,21 @@ class _Checker:
             self.error(("dump_site", "radius"), f"the dump area (radius {d.disc_radius:g} m round ({d.x:g}, {d.y:g})) "
                                                 f"reaches out of the site area ({box}); at most {room:.2f} m here")
 
+    def extents_checkable(self) -> bool:
+        """The ROI and a polygonal dump area are small enough to sample (every check below samples them)."""
+        areas = [(("roi",), "the ROI", self.polygon, MAX_ROI_EXTENT)]
+        if not self.spec.dump_site.is_disc:
+            areas.append((("dump_site", "vertices"), "the dump area", self.dump_outline, MAX_DUMP_EXTENT))
+        ok = True
+        for path, what, outline, limit in areas:
+            with np.errstate(over="ignore", invalid="ignore"):  # 1e308 - (-1e308) is inf: too large
+                extent = outline.max(axis=0) - outline.min(axis=0)
+            if not (np.all(np.isfinite(extent)) and extent.max() <= limit):
+                self.error(path, f"{what} spans {extent[0]:.4g} m along x and {extent[1]:.4g} m along y; at most "
+                                 f"{limit:g} m either way can be checked")
+                ok = False
+        return ok
+
     # ------------------------------------------------------------------ base locations
 
     def distinct_bases(self) -> None:
@@ -173,6 +203,28 @@ class _Checker:
         hit = np.flatnonzero(near)
         return points[hit[0]] if hit.size else None
 
+    def drive_samples(self, a: BasePose, b: BasePose, step: float = 0.5) -> np.ndarray:
+        """Where along the drive from ``a`` to ``b`` (0..1, every ``step`` metres, ends left out) the footprint is
+        looked at: only the samples near enough to the ROI for the footprint to come within the margin of it.
+
+        The same samples as every ``step`` all along the drive, where they can matter: a drive of
+        kilometres (a mistyped coordinate) costs no more than one past the ROI.
+        """
+        steps = math.hypot(b.x - a.x, b.y - a.y) / step
+        if not math.isfinite(steps):  # coordinates of 1e308 (outside the site area: said so already)
+            return np.zeros(0)
+        k = max(int(math.ceil(steps)), 1)
+        under = self.machine.spec.undercarriage
+        grow = math.hypot(under.length, under.width) / 2 + FOOTPRINT_MARGIN + step
+        span = _clip((a.x, a.y), (b.x - a.x, b.y - a.y), self.polygon.min(axis=0) - grow,
+                     self.polygon.max(axis=0) + grow)
+        if span is None:
+            return np.zeros(0)
+        first, last = max(math.floor(span[0] * k), 1), min(math.ceil(span[1] * k), k - 1)
+        if last < first:
+            return np.zeros(0)
+        return (np.arange(last - first + 1, dtype=float) + float(first)) * (1.0 / k)  # as np.linspace(0, 1, k + 1)
+
     def crawler_off_roi(self) -> None:
         """The tracks stand clear of the ROI and of the cut at its edge, at each base location and on the way."""
         for i, b in enumerate(self.bases):
@@ -186,8 +238,7 @@ class _Checker:
             if i == 0:
                 continue
             a = self.bases[i - 1]
-            distance = math.hypot(b.x - a.x, b.y - a.y)
-            for t in np.linspace(0.0, 1.0, max(int(math.ceil(distance / 0.5)), 1) + 1)[1:-1]:
+            for t in self.drive_samples(a, b):
                 hit = self.on_roi(self.footprint(a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), a.yaw))
                 if hit is not None:
                     self.error(("base_locations", i),
@@ -284,7 +335,8 @@ class _Checker:
             return
         width = self.machine.spec.bucket.width
         points = self.dump_points
-        gap = float(polygon.distances_to_polygon(points, self.polygon).min())
+        gap = min(float(polygon.distances_to_polygon(points[i:i + _BLOCK], self.polygon).min())
+                  for i in range(0, len(points), _BLOCK))  # in blocks: an array of points x vertices each
         if gap < width or polygon.contains(self.dump_outline, self.polygon).any():
             self.error(("dump_site",), f"the dump site is on (or within a bucket width of) the region of interest: "
                                        f"the dump area comes within {gap:.2f} m of it; keep {width:g} m between them")
@@ -384,6 +436,21 @@ class _Checker:
 
 
 __all__ = ["check_mission"]
+
+
+def _clip(start: tuple[float, float], direction: tuple[float, float], lo: np.ndarray,
+          hi: np.ndarray) -> tuple[float, float] | None:
+    """The part ``(t0, t1)`` of the segment ``start + t * direction`` (0 <= t <= 1) inside the box [lo, hi]."""
+    t0, t1 = 0.0, 1.0
+    for axis in range(2):
+        p, d = start[axis], direction[axis]
+        if d == 0.0:
+            if not lo[axis] <= p <= hi[axis]:
+                return None
+            continue
+        ta, tb = (lo[axis] - p) / d, (hi[axis] - p) / d
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    return (t0, t1) if t0 <= t1 else None
 
 
 def _point_name(owner: int, at_vertex: bool, polygon_roi: bool) -> str:

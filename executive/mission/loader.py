@@ -206,7 +206,7 @@ def _resolve_terrain(terrain: TerrainSpec, path: DataPath, located: LocatedData,
         return terrain
     file = terrain.file if terrain.file.is_absolute() else base_dir / terrain.file
     where = path + ("file",)
-    if not file.is_file():
+    if not _is_file(file):
         errors.append(located.locate(where, message=f"height-map file not found: {file}"))
         return terrain
     if file.suffix not in (".npy", ".csv"):
@@ -218,6 +218,14 @@ def _resolve_terrain(terrain: TerrainSpec, path: DataPath, located: LocatedData,
     except (OSError, ValueError, EOFError) as exc:  # EOFError: an empty .npy file
         errors.append(located.locate(where, message=f"cannot read height map {file}: {exc}"))
     return resolved
+
+
+def _is_file(path: Path) -> bool:
+    """Whether ``path`` is a file; a name the system cannot look up (too long, say) is not one."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):  # ENAMETOOLONG is raised, not answered False
+        return False
 
 
 def builtin_machines() -> dict[str, Path]:
@@ -247,7 +255,7 @@ def _machine(spec: Mission, located: LocatedData, base_dir: Path, errors: list[L
             return None
     builtin = builtin_machines()
     file = builtin.get(ref) or (Path(ref) if Path(ref).is_absolute() else base_dir / ref)
-    if not file.is_file():
+    if not _is_file(file):
         errors.append(located.locate(("machine",), message=f"machine file not found: {file} (built-in machines: "
                                                            f"{', '.join(builtin) or 'none'})"))
         return None

@@ -9,17 +9,38 @@ checks each value on its own.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationInfo, field_validator,
+                      model_validator)
 
 from earthcut.model.dump_area import PILE_CLEARANCE
 from earthcut.model.machine_file import MachineSpec
 from earthcut.model.terrain import TerrainSpec
-from earthcut.model.units import Degrees, degrees
+from earthcut.model.units import degrees
 
 Point2 = tuple[float, float]
 Positive = Annotated[float, Field(gt=0)]
+
+#: the crawler headings a file may give [deg]: up to a whole turn either way, like the ROI's heading;
+#: outside it a value is a mistake (400 for 40), not a heading worth normalising
+YAW_RANGE = (-360.0, 360.0)
+#: most vertices of a polygon (the ROI, a dump area): the edge-crossing check compares every pair
+MAX_VERTICES = 200
+
+
+def _yaw_in_range(value: float) -> float:
+    """A heading in degrees within :data:`YAW_RANGE`, with a message that gives the range."""
+    lo, hi = YAW_RANGE
+    if not lo <= value <= hi:
+        raise ValueError(f"a heading is from {lo:g} to {hi:g} deg (got {value:g})")
+    return value
+
+
+#: a crawler heading: degrees in the file within YAW_RANGE, radians once loaded
+Yaw = Annotated[float, Field(json_schema_extra={"unit": "deg", "minimum": YAW_RANGE[0], "maximum": YAW_RANGE[1]}),
+                AfterValidator(_yaw_in_range), AfterValidator(math.radians)]
 
 #: radius of a dump area a mission does not size [m]: a 1.27 m^3 bucket's load piles about 1.1 m wide at
 #: the angle of repose, so this holds two or three loads; size it for the mission's cut
@@ -78,7 +99,8 @@ class PolygonRoi(_Strict):
     """A simple polygon in the site frame, vertices in order (either way round)."""
 
     kind: Literal["polygon"]
-    vertices: list[Point2] = Field(min_length=3, description="site [x, y] of each vertex [m]")
+    vertices: list[Point2] = Field(min_length=3, max_length=MAX_VERTICES,
+                                   description=f"site [x, y] of each vertex [m], 3 to {MAX_VERTICES}")
 
 
 Roi = Annotated[RectangleRoi | PolygonRoi, Field(discriminator="kind")]
@@ -135,7 +157,7 @@ class BaseLocation(_Strict):
 
     x: float = Field(description="[m]")
     y: float = Field(description="[m]")
-    yaw: Degrees = Field(0.0, description="crawler heading from site +x [deg]")
+    yaw: Yaw = Field(0.0, description="crawler heading from site +x [deg], -360 to 360")
     z: float | None = Field(None, description="track-bottom height [m]; default: the initial ground there")
 
 
@@ -147,9 +169,9 @@ class DumpSite(_Strict):
     y: float | None = Field(None, description="centre of a round dump area [m]")
     radius: float | None = Field(None, gt=0, le=50, description="radius of a round dump area [m]; default "
                                                                 f"{DEFAULT_DUMP_RADIUS:g} m")
-    vertices: list[Point2] | None = Field(None, min_length=3, description="corners of a polygonal dump area, in "
-                                                                          "order (either way round) [m]; instead of "
-                                                                          "x, y and radius")
+    vertices: list[Point2] | None = Field(None, min_length=3, max_length=MAX_VERTICES,
+                                          description="corners of a polygonal dump area, in order (either way round) "
+                                                      f"[m], 3 to {MAX_VERTICES}; instead of x, y and radius")
     release_height: float = Field(1.5, gt=0, le=8, description="height of the cutting edge above the original ground "
                                                                "when dumping [m] (higher where the pile, as the map "
                                                                "sees it, would come within the clearance)")

@@ -41,6 +41,14 @@ from .spec import NodeSpec
 
 _LEAF_KEYS = ("name", "ports")
 
+#: most nodes a tree may have once its subtrees are expanded (each use of a subtree is a copy of it): the
+#: default excavation tree has under 100; subtrees of subtrees would otherwise multiply without bound
+MAX_TREE_NODES = 2_000
+
+
+class _TooLarge(Exception):
+    """The tree went past :data:`MAX_TREE_NODES` (its located message is already recorded)."""
+
 
 def prefixed(messages: list[Located], prefix: DataPath) -> list[Located]:
     """Messages of a re-rooted section (``LocatedData.sub``) with their full data paths."""
@@ -62,13 +70,17 @@ class TreeParser:
         self.registry = registry
         self.errors: list[Located] = []
         self.subtrees: dict[str, Any] = dict(self._value(self.base).get("subtrees") or {})
+        self.count = 0  # nodes parsed, each subtree once per use
 
     # ------------------------------------------------------------------ entry
 
     def parse(self) -> NodeSpec | None:
         """The root node; :class:`ConfigError` with every located message if anything is wrong."""
         self._check_subtree_names()
-        root = self.node(self.base + ("root",), stack=())
+        try:
+            root = self.node(self.base + ("root",), stack=())
+        except _TooLarge:
+            root = None
         if self.errors:
             raise ConfigError(_unique(self.errors))
         return root
@@ -110,6 +122,11 @@ class TreeParser:
     # ------------------------------------------------------------------ nodes
 
     def node(self, path: DataPath, stack: tuple[str, ...]) -> NodeSpec | None:
+        self.count += 1
+        if self.count > MAX_TREE_NODES:
+            self.error(path, f"the tree has more than {MAX_TREE_NODES:,} nodes once its subtrees are expanded (each "
+                             f"{{Subtree: NAME}} is a copy of the subtree); at most {MAX_TREE_NODES:,}")
+            raise _TooLarge
         data = self._value(path)
         if isinstance(data, str):
             kind, attrs, attrs_path = data, None, path

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -59,6 +60,9 @@ class KalmanGridMapper(MappingPlugin):
 
     name = "kalman_grid"
     Config = KalmanGridConfig
+    #: the cells, the change candidates and what the slope correction and the freezing learnt
+    resume_fields = ("state", "changes", "_frozen", "_gradient", "_gradient_fresh", "_last_q", "_last_base",
+                     "_version", "last_stats")
     config: KalmanGridConfig
 
     def __init__(self, machine: Machine, config: KalmanGridConfig | None = None):
@@ -91,6 +95,10 @@ class KalmanGridMapper(MappingPlugin):
         self._last_q = None
         self._last_base = None
         self._version += 1
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self._cached = None  # the estimate of the map before
 
     def estimate(self) -> HeightMap:
         if self._cached is None or self._cached[0] != self._version:

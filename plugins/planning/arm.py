@@ -110,10 +110,14 @@ class ArmModel:
     # -------------------------------------------------------------- angles
 
     def joint_angles(self, lengths: ArrayLike) -> FloatArray:
-        """Joint angles (boom, stick, bucket) of cylinder lengths ``(..., 3)``."""
+        """Joint angles (boom, stick, bucket) of cylinder lengths ``(..., 3)``.
+
+        Unchecked (the model's ``check=False``): the searches evaluate lattices clipped to the
+        strokes and IK answers whose failed rows are NaN, masking those rows themselves.
+        """
         lengths = np.asarray(lengths, dtype=float)
         q = np.concatenate([np.zeros(lengths.shape[:-1] + (1,)), lengths], axis=-1)
-        return self.machine.kinematics.joint_angles(q)[..., 1:]
+        return self.machine.kinematics.joint_angles(q, check=False)[..., 1:]
 
     def axis_angles(self, lengths: tuple[ArrayLike, ArrayLike, ArrayLike]) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Joint angles of each cylinder axis (boom, stick, bucket) for its own lengths ``(n_i,)``, in one pass."""

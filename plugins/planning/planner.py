@@ -63,6 +63,47 @@ FloatArray = NDArray[np.float64]
 FINISH_STEP = np.radians(0.5)
 
 
+def _finite(values: ArrayLike) -> bool:
+    return bool(np.all(np.isfinite(np.asarray(values, dtype=float))))
+
+
+def input_problem(current: HeightMap, base: BasePose, swing: float,
+                  dump_site: DumpArea | Sequence[float]) -> str | None:
+    """What is malformed or not finite among :meth:`ExcavationPlanner.plan_cycle`'s arguments, or None.
+
+    Checked before any work so that garbage in is answered with ``INVALID_INPUT`` and a sentence, never
+    an exception from deep inside (a NaN dump site once indexed the collision grid with a huge integer).
+    NaN heights in the map are allowed: they are cells never observed.
+    """
+    try:
+        if not _finite(swing) or np.ndim(swing) != 0:
+            return f"swing {swing!r} is not a finite angle"
+        pose = (base.x, base.y, base.z, base.yaw, base.roll, base.pitch)
+        if not _finite(pose):
+            return f"base pose {tuple(round(float(v), 3) for v in pose)} is not finite"
+        heights = np.asarray(current.heights, dtype=float)
+        if heights.shape != tuple(current.grid.shape):
+            return f"map heights of shape {heights.shape} on a grid of shape {tuple(current.grid.shape)}"
+        if np.isinf(heights).any():
+            return "the map has infinite heights"
+        if isinstance(dump_site, DumpArea):
+            outline = np.asarray(dump_site.outline, dtype=float)
+            if outline.ndim != 2 or outline.shape[1] != 2 or len(outline) < 3 or not _finite(outline):
+                return f"dump area outline of shape {outline.shape} is not 3 or more finite (x, y) vertices"
+            if not _finite((dump_site.release_height, dump_site.max_pile_height)):
+                return "the dump area's release height or pile limit is not finite"
+            floor = dump_site.floor
+            if not isinstance(floor, HeightMap) and not _finite(floor):
+                return f"the dump area's floor {floor!r} is not finite"
+            return None
+        point = np.asarray(dump_site, dtype=float)
+        if point.ndim != 1 or len(point) not in (2, 3) or not _finite(point):
+            return f"dump site {np.round(point, 3).tolist()} is not a finite (x, y) or (x, y, z) point"
+    except (TypeError, ValueError, AttributeError) as why:  # not even the right kind of object
+        return f"malformed argument: {type(why).__name__}: {why}"
+    return None
+
+
 class ExcavationPlanner(PlanningPlugin):
     """Normal digging by DFS, tip grading along the target, A* for the other phases."""
 
@@ -213,10 +254,16 @@ class ExcavationPlanner(PlanningPlugin):
         """
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
+        problem = input_problem(current, base, swing, dump_site)
+        if problem is not None:
+            return CyclePlan(Outcome.INVALID_INPUT, problem)
         start_q = np.asarray(start_q, dtype=float)
         swing = float(wrap_angle(swing))
         kin = self.machine.kinematics
-        if start_q.shape != (4,) or not kin.within_strokes(start_q, -1e-6):
+        if start_q.shape != (4,) or not np.all(np.isfinite(start_q)):
+            return CyclePlan(Outcome.INVALID_START, f"start configuration {np.round(start_q, 3).tolist()} is not "
+                                                    f"4 finite values")
+        if not kin.within_strokes(start_q, -1e-6):
             return CyclePlan(Outcome.INVALID_START, f"start configuration {np.round(start_q, 3)} is outside the "
                                                     f"strokes")
         known = known_heights(current)

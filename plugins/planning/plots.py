@@ -13,6 +13,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 from earthcut.model.machine import Machine  # noqa: E402
@@ -26,6 +27,17 @@ def plot_profile(machine: Machine, plane: ExcavationPlane, profile: DiggingProfi
                  extra_paths: dict[str, np.ndarray] | None = None) -> Path:
     """Write a PNG of the plane's lines and a phase-2 profile; returns the path written."""
     path = Path(path)
+    fig = profile_figure(machine, plane, profile, selection, outlines, title, extra_paths)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def profile_figure(machine: Machine, plane: ExcavationPlane, profile: DiggingProfile | None,
+                   selection: Selection | None = None, outlines: int = 8, title: str | None = None,
+                   extra_paths: dict[str, np.ndarray] | None = None) -> Figure:
+    """The figure :func:`plot_profile` writes (each line labelled as in its legend)."""
     fig, ax = plt.subplots(figsize=(9.0, 5.0), dpi=110)
     r = plane.r
     ax.plot(r, plane.current, color="saddlebrown", lw=2.0, label="current landscape")
@@ -71,7 +83,4 @@ def plot_profile(machine: Machine, plane: ExcavationPlane, profile: DiggingProfi
     ax.grid(True, lw=0.3)
     ax.legend(loc="upper left", fontsize=7, ncol=2)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return fig

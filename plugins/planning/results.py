@@ -30,6 +30,7 @@ class Outcome(enum.IntEnum):
     DUMP_UNREACHABLE = 6  #: no carry or dump pose over the dump site
     INVALID_START = 7  #: the start configuration is outside the strokes
     DUMP_AREA_FULL = 8  #: no place in the dump area takes the load within the pile's height and the area
+    INVALID_INPUT = 9  #: an argument is malformed or not finite (base pose, swing, dump site, map shape)
 
 
 class ProfileKind(str, enum.Enum):

@@ -1,0 +1,100 @@
+"""End to end: the quick mission killed with SIGKILL in the middle of a dig cycle, then resumed.
+
+`earthcut run` runs in its own process; once a checkpoint after the first finished cycle
+is on disk and the next cycle is under way, the test kills it (no handler runs, nothing
+is flushed), then `earthcut run --resume DIR` continues it. Judged against the same
+mission run without interruption, with the same seed (the shared ``quick_run``), on the
+simulator's true terrain: the resumed run succeeds, reports one resume, has every cycle
+once (the interrupted one started again from its beginning, none lost, none finished
+twice), and ends within 1 cm of the uninterrupted run's final error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from earthcut.executive.checkpoint.store import FILE_NAME, peek
+from earthcut.executive.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.slow
+
+
+def _kill_mid_cycle(mission: Path, out: Path, timeout_s: float = 600.0) -> float:
+    """Start the mission in a child process; SIGKILL it 20 s (wall) after its first checkpoint."""
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    child = subprocess.Popen([sys.executable, "-m", "earthcut.executive.cli", "run", str(mission), "--out", str(out),
+                              "--no-log"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + timeout_s
+    try:
+        while not (out / FILE_NAME).exists():
+            assert child.poll() is None, child.stderr.read().decode() if child.stderr else ""
+            assert time.monotonic() < deadline, "no checkpoint within the time limit"
+            time.sleep(0.5)
+        time.sleep(20.0)  # well into the next cycle (a cycle takes about 30 s of machine time)
+        assert child.poll() is None, "the run ended before it could be killed"
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=30)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    return peek(out).machine_time
+
+
+@pytest.fixture(scope="module")
+def resumed(tmp_path_factory, quick_mission_file):
+    out = tmp_path_factory.mktemp("resume") / "run"
+    checkpoint_time = _kill_mid_cycle(quick_mission_file, out)
+    assert not (out / "report.json").exists()  # SIGKILL: the killed run wrote nothing more
+    status = main(["run", "--resume", str(out)])
+    report = json.loads((out / "report.json").read_text())
+    return status, report, checkpoint_time, out
+
+
+def test_a_killed_mission_resumes_and_succeeds_once_resumed(resumed):
+    status, report, checkpoint_time, out = resumed
+    assert status == 0 and report["status"] == "success", (report["reason"], report["stopped_at"])
+    assert report["resumed"] == 1
+    assert checkpoint_time > 0.0
+    assert not (out / FILE_NAME).exists()  # the run ended by itself: nothing left to resume
+
+
+def test_every_cycle_is_there_once_and_none_was_lost(resumed, quick_run):
+    _, report, checkpoint_time, _ = resumed
+    cycles = report["cycles"]["list"]
+    assert [c["index"] for c in cycles] == list(range(1, len(cycles) + 1))
+    assert all(c["status"] == "success" for c in cycles)
+    starts = [c["start"] for c in cycles]
+    assert starts == sorted(starts)  # machine time runs on through the resume, never back
+    # the cycles finished before the checkpoint are the uninterrupted run's, kept and not done again
+    before = [c for c in cycles if c["end"] <= checkpoint_time]
+    assert before, "no cycle finished before the checkpoint"
+    keys = ("index", "kind", "planned_kind", "start", "end", "expected_volume")
+    assert [{k: c[k] for k in keys} for c in before] == [{k: c[k] for k in keys}
+                                                          for c in quick_run["cycles"]["list"][:len(before)]]
+    # the interrupted cycle began again at the checkpoint: the first one after it starts one tick later
+    after = cycles[len(before)]
+    assert checkpoint_time < after["start"] <= checkpoint_time + 0.11
+
+
+def test_the_resumed_run_ends_where_the_uninterrupted_one_does(resumed, quick_run):
+    _, report, _, _ = resumed
+    assert report["final_error"]["source"] == "true_terrain"
+    assert abs(report["final_error"]["mean_abs_m"] - quick_run["final_error"]["mean_abs_m"]) <= 0.01
+    assert report["final_error"]["mean_abs_m"] <= 0.10
+    assert report["inspection"]["passed"] is True
+
+
+def test_resuming_a_finished_run_is_refused_with_a_reason(resumed, capsys):
+    _, _, _, out = resumed
+    assert main(["run", "--resume", str(out)]) == 2
+    assert "nothing" in capsys.readouterr().err
