@@ -61,9 +61,11 @@ MAX_BOMB_S = 1.0
 #: one line of a located message, as `earthcut validate` prints it
 LOCATED = re.compile(r"^(?P<file>.+?):(?P<line>\d+):(?P<column>\d+): (?P<field>\S[^\n]*?): (?P<message>[^\n]+)$")
 
-#: numpy warns of the overflows that values such as 1e308 cause in the geometry (which then refuses them)
-pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
-                                        "ignore:invalid value encountered:RuntimeWarning")
+#: numpy warns of the overflows that values such as 1e308 cause in the geometry (which then refuses them);
+#: one pytest-xdist worker runs the whole file, so the count of files fuzzed (the last test) sees every test
+pytestmark = [pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
+                                         "ignore:invalid value encountered:RuntimeWarning"),
+              pytest.mark.xdist_group("mission_fuzz")]
 
 #: hypothesis, the same on every machine: fixed examples, no database, no deadline (loads are timed here)
 FUZZ = dict(derandomize=True, database=None, deadline=None, print_blob=True,

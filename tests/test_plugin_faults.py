@@ -442,3 +442,40 @@ def test_a_mission_whose_plugin_raises_ends_with_exit_1_a_report_and_no_tracebac
     assert any(h["node"] == "Job/UpdateLandscape" and h["new"] == "FAILURE" and h["feedback"] == why
                for h in report["history"])
     assert FakeBackend.instances[0].calls[-1] == "stop"  # the backend was stopped (valves neutral)
+
+
+class PlannerOutOfMemory:
+    """The real planner, except that planning a cycle raises (as an out-of-memory lattice would)."""
+
+    @staticmethod
+    def make():
+        from earthcut.plugins.planning.planner import ExcavationPlanner
+
+        class Raising(ExcavationPlanner):
+            def plan_cycle(self, *args, **kwargs):
+                raise MemoryError("the A* lattice ran out of memory")
+
+        return Raising
+
+
+@pytest.mark.slow
+def test_a_planner_that_raises_on_the_simulated_quick_mission_stops_the_machine_with_its_code(tmp_path, capsys):
+    """The real quick mission on the simulator with the real plugins but a planner that raises: the first
+    cycle's plan stops the mission (not 20 retries), valves neutral within the tick, exit 1, no traceback."""
+    from earthcut.executive.registry import Registry
+
+    registry = Registry()  # the installed entry points, the planner replaced
+    registry.add("planning", "dfs_astar", PlannerOutOfMemory.make())
+    out = tmp_path / "run"
+    with using(registry):
+        rc = main(["run", str(QUICK), "--out", str(out), "--no-log"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err
+    report = json.loads((out / "report.json").read_text())
+    assert report["status"] == "stopped" and report["error"] is None
+    assert report["reason"].startswith("fault 750 from planning:dfs_astar: PlanCycle: planning plugin 'dfs_astar' "
+                                       "raised MemoryError in plan_cycle(): the A* lattice ran out of memory")
+    planner_faults = [f for f in report["faults"] if f["code"] == 750]
+    assert len(planner_faults) == 1 and 0.0 <= planner_faults[0]["neutral_after_ms"] <= 100.0
+    assert report["cycles"]["count"] <= 2  # one cycle tried (one record per profile asked), none retried
+    assert (out / "grids.npz").is_file() and (out / "elevation.png").is_file()  # the run folder is complete

@@ -26,11 +26,11 @@ from earthcut.executive.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("quick_run")]  # beside the quick run it compares with
 
 
 def _kill_mid_cycle(mission: Path, out: Path, timeout_s: float = 600.0) -> float:
-    """Start the mission in a child process; SIGKILL it 20 s (wall) after its first checkpoint."""
+    """Start the mission in a child process; SIGKILL it 10 s (wall) after its first checkpoint."""
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     child = subprocess.Popen([sys.executable, "-m", "earthcut.executive.cli", "run", str(mission), "--out", str(out),
                               "--no-log"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -40,7 +40,7 @@ def _kill_mid_cycle(mission: Path, out: Path, timeout_s: float = 600.0) -> float
             assert child.poll() is None, child.stderr.read().decode() if child.stderr else ""
             assert time.monotonic() < deadline, "no checkpoint within the time limit"
             time.sleep(0.5)
-        time.sleep(20.0)  # well into the next cycle (a cycle takes about 30 s of machine time)
+        time.sleep(10.0)  # into the next cycle (a cycle takes 20-30 s of machine time)
         assert child.poll() is None, "the run ended before it could be killed"
         child.send_signal(signal.SIGKILL)
         child.wait(timeout=30)

@@ -20,7 +20,9 @@ from earthcut.executive.run import run_mission
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WALL_FIELDS = {"wall_time_s", "started_at", "timing", "behaviours", "duration", "files", "checkpoint"}
 
-pytestmark = pytest.mark.slow
+#: on one pytest-xdist worker with the other tests of the session's quick run (tests/conftest.py: quick_run), so
+#: that no worker waits on its lock while another runs it
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("quick_run")]
 
 
 def _run(tmp_path: Path, name: str, replace: dict[str, str] | None = None, seed: int = 0) -> dict:
@@ -84,7 +86,7 @@ def test_grids_agree_with_the_report(quick):
 
 
 def test_same_seed_same_report(tmp_path):
-    short = {"max_duration_s: 900": "max_duration_s: 60"}
+    short = {"max_duration_s: 900": "max_duration_s: 35"}  # the survey, the first cycle and its checkpoint
     first, second = _run(tmp_path, "a", short), _run(tmp_path, "b", short)
     for report in (first, second):
         for name in WALL_FIELDS | {"_out", "mission_file", "error"}:
