@@ -49,3 +49,14 @@ def quick_run(tmp_path_factory, quick_mission_file) -> dict:
     report = json.loads((out / "report.json").read_text())
     report["_out"] = str(out)
     return report
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Modules with slow end-to-end tests first (each module kept together, in its order).
+
+    With the suite spread over pytest-xdist workers, the long runs then start at once and
+    the short tests fill in around them, instead of one long run starting last and leaving
+    the other workers idle at the end.
+    """
+    slow_modules = {item.module.__name__ for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.module.__name__ not in slow_modules)  # stable: the order within stays

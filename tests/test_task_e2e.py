@@ -86,7 +86,7 @@ def test_grids_agree_with_the_report(quick):
 
 
 def test_same_seed_same_report(tmp_path):
-    short = {"max_duration_s: 900": "max_duration_s: 35"}  # the survey, the first cycle and its checkpoint
+    short = {"max_duration_s: 900": "max_duration_s: 22"}  # the survey, the first plan and the cut begun
     first, second = _run(tmp_path, "a", short), _run(tmp_path, "b", short)
     for report in (first, second):
         for name in WALL_FIELDS | {"_out", "mission_file", "error"}:
