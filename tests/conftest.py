@@ -56,7 +56,11 @@ def pytest_collection_modifyitems(config, items) -> None:
 
     With the suite spread over pytest-xdist workers, the long runs then start at once and
     the short tests fill in around them, instead of one long run starting last and leaving
-    the other workers idle at the end.
+    the other workers idle at the end. Each such module runs on one worker (``--dist
+    loadgroup``), since its expensive runs are module-scoped fixtures.
     """
     slow_modules = {item.module.__name__ for item in items if item.get_closest_marker("slow")}
     items.sort(key=lambda item: item.module.__name__ not in slow_modules)  # stable: the order within stays
+    for item in items:  # a slow module's tests on one worker: its module-scoped run is made once, not per worker
+        if item.module.__name__ in slow_modules and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))

@@ -236,7 +236,9 @@ def test_refine_points_marks_points_with_too_few_observations():
 
 
 def _python_calls(fn) -> int:
-    """Python-level function calls (and C calls) made while running ``fn``."""
+    """Python-level function calls (and C calls) made while running ``fn`` — once it has run before, so that a
+    module imported on first use (a lazy import, which depends on what ran earlier in the process) is not counted."""
+    fn()
     count = 0
 
     def profiler(frame, event, arg):
