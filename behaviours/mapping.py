@@ -218,16 +218,18 @@ class WithinTolerance(_MapCondition):
         value = getattr(self._mission_tolerances(), "final_mean", None)
         return None if value is None else float(value)
 
+    def _base_index(self) -> int:
+        """The base location being worked (its share's, else the mission log's)."""
+        share = current_share(self)
+        return share.index if share is not None else self.context.log.base_index
+
     def _hard_ground_here(self) -> int:
         """How many hard spots (:mod:`.hard_ground`) cuts from this base location found."""
-        share = current_share(self)
-        index = share.index if share is not None else self.context.log.base_index
+        index = self._base_index()
         return sum(spot.base_index == index for spot in self.context.log.hard_spots)
 
     def _nothing_more(self) -> str | None:
-        share = current_share(self)
-        index = share.index if share is not None else self.context.log.base_index
-        return nothing_more_to_dig(self.context.log.cycles, index)
+        return nothing_more_to_dig(self.context.log.cycles, self._base_index())
 
     def _judge(self, stats: ErrorStats, met: bool, what: str) -> bool:
         if not met:
