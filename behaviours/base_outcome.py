@@ -11,7 +11,9 @@ the end that every base location finished.
   (the revisit round finished it).
 * ``BaseLocationUnfinished`` — SUCCESS after recording why this base location's work
   failed: the feedback of the deepest failed node of the siblings before it (the
-  ``PlanCycle`` or phase that said why), e.g. "[704 PLANNER_FAILED] ...".
+  ``PlanCycle`` or phase that said why), e.g. "[704 PLANNER_FAILED] ...", also as a warning
+  in the report's ``faults`` with that code (``[713 TARGET_UNREACHABLE]`` where the share
+  stays out of tolerance and the planner can do no more; 0 where the step gave no code).
 * ``FinishedEarlier?`` — SUCCESS unless this base location was left unfinished: the revisit round
   passes over a share the map shows within tolerance only if its work (inspection included) was
   done; one whose work failed is worked again (its neighbours' digging may have changed it).
@@ -27,7 +29,10 @@ from __future__ import annotations
 from py_trees.behaviour import Behaviour
 from py_trees.common import Status
 
+from earthcut.model.messages import Fault, FaultSeverity
+
 from . import keys
+from .errors import code_in
 from .leaf import Leaf, Port
 from .state import base_number
 
@@ -86,8 +91,19 @@ class BaseLocationUnfinished(Leaf):
                 reason = f"{tip.name}: {tip.feedback_message or 'failed'}"
                 break
         self.context.log.unfinished[index] = reason
+        self._record(index, reason)
         self.feedback_message = f"base location {index + 1} left unfinished ({reason}); going on"
         return Status.SUCCESS
+
+    def _record(self, index: int, reason: str) -> None:
+        """The reason as a fault in the report (a warning: the mission goes on), its code the failed step's."""
+        code = code_in(reason)
+        try:
+            now = self.context.now()
+        except Exception:  # noqa: BLE001 - no clock bound (a tree without a backend): still recorded
+            now = float("nan")
+        self.context.log.faults.append(Fault(int(code) if code is not None else 0, f"base location {index + 1}",
+                                             f"left unfinished: {reason}", now, FaultSeverity.WARNING))
 
 
 class FinishedEarlier(Leaf):

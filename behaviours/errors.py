@@ -10,6 +10,7 @@ plugins through (:func:`earthcut.behaviours.plugin_gate.guarded`).
 from __future__ import annotations
 
 import enum
+import re
 
 
 class TaskError(enum.IntEnum):
@@ -26,6 +27,7 @@ class TaskError(enum.IntEnum):
     OUTSIDE_STROKE = 710  #: a cylinder beyond its stroke
     BODY_IN_GROUND = 711  #: boom, stick or house below the mapped ground
     HARD_GROUND = 712  #: the cut stalled at relief pressure with the edge still: ground the bucket cannot cut
+    TARGET_UNREACHABLE = 713  #: the share stays out of tolerance and the planner can do no more from here
     NO_CALIBRATION = 720  #: no calibration file and nominal extrinsics not allowed
     BAD_CALIBRATION = 721  #: the calibration file is missing or unreadable
     DRIVE_TIMEOUT = 730  #: the crawler did not arrive in time
@@ -38,3 +40,18 @@ class TaskError(enum.IntEnum):
 
     def tag(self) -> str:
         return f"[{self.value} {self.name}]"
+
+
+_TAG = re.compile(r"\[(\d{3}) ([A-Z_]+)\]")
+
+
+def code_in(text: str) -> TaskError | None:
+    """The first task error tagged in ``text`` (as :meth:`TaskError.tag` writes it), or None."""
+    for match in _TAG.finditer(text or ""):
+        try:
+            code = TaskError(int(match.group(1)))
+        except ValueError:
+            continue
+        if code.name == match.group(2):
+            return code
+    return None

@@ -17,6 +17,7 @@ from pydantic import Field
 from earthcut.plugins.mapping.results import ErrorStats
 
 from . import keys
+from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .plugin_gate import PluginFault
 from .nothing_more import nothing_more_to_dig
@@ -241,6 +242,7 @@ class WithinTolerance(_MapCondition):
             if hard:  # the rest stands on ground the bucket cannot cut: digging on would only repeat the stalls
                 self.feedback_message += f"; the bucket stalled on hard ground here {hard}x: the rest is left"
                 return True
+            self.feedback_message = f"{TaskError.TARGET_UNREACHABLE.tag()} {self.feedback_message}"
             return False
         limit = self._mean_limit()
         if limit is None or stats.mean_abs <= limit:

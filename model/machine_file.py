@@ -21,8 +21,13 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .units import Degrees, degrees
 
-Point2 = tuple[float, float]
-Point3 = tuple[float, float, float]
+#: a coordinate on the machine [m]: within 100 m of the swing axis (an excavator is at most tens of metres
+#: long; beyond that a number is a typing mistake, and squared pin distances would overflow)
+Coordinate = Annotated[float, Field(ge=-100.0, le=100.0)]
+#: a size of a part of the machine [m]
+Extent = Annotated[float, Field(gt=0, le=100.0)]
+Point2 = tuple[Coordinate, Coordinate]
+Point3 = tuple[Coordinate, Coordinate, Coordinate]
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
 Fraction = Annotated[float, Field(gt=0, le=1)]
@@ -172,9 +177,9 @@ class SegmentBody(_Strict):
     link: Literal["boom", "stick", "bucket"]
     start: Point2 = Field(description="[r, z] at the reference pose")
     end: Point2 = Field(description="[r, z] at the reference pose")
-    thickness: Positive = Field(description="extent across the segment in the arm plane [m]")
-    width: Positive = Field(description="lateral extent [m]")
-    offset: float = Field(0.0, description="shift of the box centre across the segment, towards +z of the link [m]")
+    thickness: Extent = Field(description="extent across the segment in the arm plane [m]")
+    width: Extent = Field(description="lateral extent [m]")
+    offset: Coordinate = Field(0.0, description="shift of the box centre across the segment, towards +z of the link [m]")
 
 
 Body = Annotated[BoxBody | SegmentBody, Field(discriminator="link")]
@@ -267,4 +272,14 @@ class MachineSpec(_Strict):
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise ValueError(f"body names must be unique; repeated: {', '.join(duplicates)}")
+        return self
+
+    @model_validator(mode="after")
+    def _arm_links_have_bodies(self) -> "MachineSpec":
+        """Every arm link needs a collision body: without one, nothing keeps that link out of the ground."""
+        missing = [link for link in ("boom", "stick", "bucket")
+                   if not any(b.link == link for b in self.bodies)]
+        if missing:
+            raise ValueError(f"bodies: no body on the {', '.join(missing)} (each arm link needs at least one, "
+                             "so that collisions with the ground can be checked)")
         return self

@@ -394,36 +394,36 @@ def test_the_real_planner_on_mutated_missions(registry: Registry, folder: Path, 
         registry.add("planning", "dfs_astar", QuickPlanner)
 
 
-#: machine-file mistakes the fuzz found that crash outside the mission loader's files (reported with issue 16):
-#: the machine model and the planner trust the machine file's geometry
-MACHINE_CRASHES = {
-    # plugins/planning/arm.py: ArmModel concatenates the link's body boxes, and the stick has none left
+#: machine-file mistakes the fuzz found that once crashed the machine model or the planner (which trust the
+#: machine file's geometry): each is now refused by the machine file's schema, with the field it is about
+MACHINE_MISTAKES = {
+    # plugins/planning/arm.py's ArmModel concatenated each link's body boxes, and the stick had none left
     "stick without a body box": ("  - {name: stick, link: stick, start: [6.11, 5.50], end: [8.20, 1.91], thickness: "
-                                 "0.70, width: 0.60, offset: 0.10}\n", ""),
-    # model/cylinders.py: the pin triangle's lengths squared overflow a Python float (OverflowError)
-    "pin at 1e308": ("boom_cylinder_rod:    [2.182, 4.755]", "boom_cylinder_rod:    [1e308, 4.755]"),
-    # plugins/planning/arm.py via model/reach.sample_outline: a body box 1e14 m long sampled every few cm
+                                 "0.70, width: 0.60, offset: 0.10}\n", "", "no body on the stick"),
+    # model/cylinders.py: the pin triangle's lengths squared overflowed a Python float (OverflowError)
+    "pin at 1e308": ("boom_cylinder_rod:    [2.182, 4.755]", "boom_cylinder_rod:    [1e308, 4.755]",
+                     "boom_cylinder_rod"),
+    # model/reach.sample_outline: a body box 1e14 m long sampled every few cm (MemoryError)
     "body box 1e14 m long": ("{name: boom_cylinders, link: boom, start: [1.40,",
-                             "{name: boom_cylinders, link: boom, start: [123456789012345.0,"),
+                             "{name: boom_cylinders, link: boom, start: [123456789012345.0,", "start"),
 }
 
 
-@pytest.mark.xfail(strict=True, raises=(ValueError, OverflowError, MemoryError),
-                   reason="a machine file's geometry is trusted by model/machine.py, model/cylinders.py "
-                                       "and plugins/planning/arm.py, outside this issue's files: reported, not fixed")
-@pytest.mark.parametrize("case", sorted(MACHINE_CRASHES))
-def test_machine_geometry_mistakes_that_still_crash(registry: Registry, folder: Path, case: str) -> None:
+@pytest.mark.parametrize("case", sorted(MACHINE_MISTAKES))
+def test_machine_geometry_mistakes_are_refused_where_they_are(registry: Registry, folder: Path, case: str) -> None:
     """Found by editing quick.yaml with the machine inline (the same holds for a machine file)."""
-    old, new = MACHINE_CRASHES[case]
+    old, new, field = MACHINE_MISTAKES[case]
     machine = (MISSIONS / "machines" / "hx300.yaml").read_text()
     assert old in machine
     inline = "".join(f"  {line}\n" if line.strip() else "\n" for line in machine.replace(old, new).splitlines())
     text = (MISSIONS / "quick.yaml").read_text().replace("machine: hx300\n", "machine:\n" + inline)
-    registry.add("planning", "dfs_astar", ExcavationPlanner)  # the planner's arm model is where two of them crash
+    registry.add("planning", "dfs_astar", ExcavationPlanner)  # the planner's arm model is where two of them crashed
     try:
-        check_load(write(folder, "quick.yaml", text.encode()))
+        answer = check_load(write(folder, "quick.yaml", text.encode()))
     finally:
         registry.add("planning", "dfs_astar", QuickPlanner)
+    assert isinstance(answer, ConfigError), case
+    assert any(field in str(message) for message in answer.messages), answer.messages
 
 
 def test_the_machine_inline_still_loads(folder: Path) -> None:

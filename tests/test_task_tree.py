@@ -172,6 +172,11 @@ def test_when_base_locations_cannot_be_finished_the_mission_fails_after_trying_t
     for number in (1, 2):
         assert f"base location {number} unfinished" in tip["feedback"], tip
     assert "no grading pass reaches from this base" in tip["feedback"]
+    # each base location's reason carries its code, in the failure and as a warning in the report's faults
+    assert tip["feedback"].count("[713 TARGET_UNREACHABLE]") == 2, tip
+    unfinished = [f for f in run.log.faults if f.source.startswith("base location")]
+    assert {f.source for f in unfinished} == {"base location 1", "base location 2"}
+    assert all(f.code == 713 and f.severity.name == "WARNING" and np.isfinite(f.time) for f in unfinished)
 
 
 def test_a_share_that_falls_out_of_tolerance_after_its_base_location_is_done_is_dug_again(tmp_path):
