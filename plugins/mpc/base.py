@@ -79,7 +79,9 @@ class MpcPlugin(Plugin, abc.ABC):
         the horizon; ``t_ref`` is the time along ``reference`` that corresponds to
         ``time`` (the reference is sampled at ``t_ref + k dt``). ``q_rate`` are the
         actuators' current velocities, where the prediction starts from; without them
-        the previous plan's velocity at ``time`` (standing still after a reset).
+        the previous plan's velocity at ``time`` (standing still after a reset). Within one
+        reference the constrained plugins start from the valves' openings their own
+        commands imply instead (:mod:`.spool_state`).
         """
 
     def track(self, state: MachineState, reference: Trajectory, t_ref: float) -> MpcResult:

@@ -21,6 +21,7 @@ from earthcut.model.trajectory import Trajectory
 
 from .base import MpcPlugin
 from .result import MpcError, MpcResult
+from .spool_state import SpoolState
 from .tick_inputs import TickInputs, Unusable, check_tick
 
 
@@ -38,11 +39,39 @@ class CheckedTickMpc(MpcPlugin, abc.ABC):
         try:
             checked = check_tick(time, q0, pressures, reference, t_ref, q_rate, self._plan)
             if isinstance(checked, Unusable):
-                return self._fail(stop_args, start, checked.code, checked.reason)
-            times = self.builder.time_grid(float(time))
-            return self._tick(times, checked, reference, float(t_ref), stop_args, start)
+                result = self._fail(stop_args, start, checked.code, checked.reason)
+            else:
+                checked = self._from_spools(float(time), checked)
+                times = self.builder.time_grid(float(time))
+                result = self._tick(times, checked, reference, float(t_ref), stop_args, start)
+                self.spools.sent(float(time), np.clip(checked.v0, -self.builder.velocity_max,
+                                                      self.builder.velocity_max), result.command, result.hold)
+                return result
         except Exception as exc:  # a tick must never take the executive down
-            return self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
+            result = self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
+        self.spools.clear()  # a safe stop: the backend goes neutral its own way; measure again after it
+        return result
+
+    def reset(self) -> None:
+        """Forget what the valves were sent: before a new reference the executive may have moved them otherwise."""
+        self.spools.clear()
+
+    @property
+    def spools(self) -> SpoolState:
+        """The cylinders' spool states implied by the commands this plugin sent (:mod:`.spool_state`)."""
+        spools = self.__dict__.get("_spools")
+        if spools is None:
+            spools = self.__dict__["_spools"] = SpoolState(self.builder.time_constant)
+        return spools
+
+    def _from_spools(self, time: float, inputs: TickInputs) -> TickInputs:
+        """``inputs`` with the cylinders' start velocities the spool states the commands sent imply, where known:
+        the flow the pump delivers, also for a cylinder stalled at relief (the swing's, inertia-limited, stays
+        measured)."""
+        spools = self.spools.at(time)
+        if spools is None:
+            return inputs
+        return TickInputs(inputs.q0, inputs.pressures, spools)
 
     def _stop_args(self, time: float, q: np.ndarray) -> dict[str, Any]:
         """What a safe stop at ``time`` from configuration ``q`` needs besides its reason (:func:`.result.safe_stop`)."""

@@ -132,6 +132,7 @@ class CvxpyMpc(CheckedTickMpc):
     # ------------------------------------------------------------------ family API
 
     def reset(self) -> None:
+        super().reset()
         self._plan = None
 
     def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,

@@ -57,6 +57,7 @@ class IlqrAlMpc(CheckedTickMpc):
     # ------------------------------------------------------------------ family API
 
     def reset(self) -> None:
+        super().reset()
         self._previous = None
         self._plan = None
         self.solver.damping = self.config.damping_initial

@@ -92,6 +92,7 @@ class OsqpMpc(CheckedTickMpc):
     # ------------------------------------------------------------------ family API
 
     def reset(self) -> None:
+        super().reset()
         self._previous = None
         self._plan = None
 

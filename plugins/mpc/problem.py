@@ -4,7 +4,8 @@ The prediction model is the paper's kinematics (eq. (3)) in cylinder space with 
 actuators' own dynamics. The state is ``q = (swing, l_boom, l_stick, l_bucket)``,
 the decision variables ``u_k`` the actuators' velocities at the end of each step
 (``h_k = dt`` but for a shortened first step, see :func:`time_grid`), from the
-measured velocity ``u_{-1} = v0``. Each valve follows its reference ``r`` with a
+valves' openings at the tick ``u_{-1} = v0`` (what the commands sent imply,
+:mod:`.spool_state`, else the measured velocity). Each valve follows its reference ``r`` with a
 first-order lag (``machine.hydraulics.time_constant`` = tau): over a step with
 ``r_k`` held the velocity goes ``u_k = u_{k-1} + a_k (r_k - u_{k-1})``,
 ``a_k = 1 - exp(-h_k / tau)``, and the actuator moves, exactly,
