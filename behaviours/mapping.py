@@ -43,7 +43,8 @@ class UpdateLandscape(Leaf):
     """
 
     summary = "LiDAR scans -> elevation map, every tick"
-    #: runs all mission long; after a resume it starts afresh (its state is in its plugin and the blackboard)
+    #: runs all mission long; after a resume it goes on with the scans not yet fused and its schedule
+    #: (``resume_state``; the map itself is in its plugin's state)
     restarts_on_resume = True
     requires = ("mapping",)
     outputs = {
@@ -63,6 +64,21 @@ class UpdateLandscape(Leaf):
         self._driving = False
         self.updates = 0
         self.feedback_message = "waiting for LiDAR scans"
+        resumed = self.__dict__.pop("_resumed", None)
+        if resumed is not None:
+            for name, value in resumed.items():
+                setattr(self, name, value)
+            self.feedback_message = "going on from the checkpoint"
+
+    #: what :meth:`resume_state` keeps: the scans and configurations since the last update, and when the next is due
+    RESUMED = ("_scans", "_swept", "_scan_times", "_next_update", "_driving", "updates")
+
+    def resume_state(self) -> dict:
+        return {name: getattr(self, name) for name in self.RESUMED}
+
+    def load_resume_state(self, state: dict) -> None:
+        """Go on with a checkpoint's pending scans and schedule from the next :meth:`initialise`."""
+        self._resumed = {name: state[name] for name in self.RESUMED if name in state}
 
     def update(self) -> Status:
         backend = self.context.require_backend()

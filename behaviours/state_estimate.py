@@ -24,14 +24,23 @@ class EstimateState(Leaf):
     """Filters the measured joint states every tick; writes the estimate for the other leaves."""
 
     summary = "measured joint states -> filtered estimate, every tick"
-    #: runs all mission long; after a resume its filter starts again from the measurement
+    #: runs all mission long; after a resume it goes on with the filter it had (``resume_state``)
     restarts_on_resume = True
     inputs = {"command": Port(keys.MACHINE_COMMAND, "velocities last commanded (4,)")}
     outputs = {"estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state")}
 
     def initialise(self) -> None:
-        self._filter = JointFilter(self.context.require_machine())
-        self.feedback_message = "starting"
+        resumed = self.__dict__.pop("_resumed", None)
+        self._filter = resumed["filter"] if resumed is not None else JointFilter(self.context.require_machine())
+        self.feedback_message = "going on from the checkpoint" if resumed is not None else "starting"
+
+    def resume_state(self) -> dict:
+        """What a checkpoint keeps of this leaf: the filter, with its estimate and covariance."""
+        return {"filter": self._filter}
+
+    def load_resume_state(self, state: dict) -> None:
+        """Go on with a checkpoint's filter from the next :meth:`initialise`."""
+        self._resumed = state
 
     def update(self) -> Status:
         state = measured_state(self)

@@ -7,11 +7,19 @@ parent, as report.json's history has them), every dig cycle and inspection, and 
 faults. With ``--at T``: the whole tree as it stood after the last tick at or before
 machine time ``T`` — each node's status and feedback message — and the machine's state
 then. A log cut short by a kill replays up to its last whole chunk, and says so.
+
+A resumed run writes its log in parts (``run.mcap``, then ``run.resume1.mcap``, ...: an MCAP
+file cannot be appended to once a kill has cut it). Given the folder, the parts are read
+as one log: each part up to where the next one starts (the checkpoint the resume began
+from) — what the interrupted run did after its last checkpoint was done again by the
+resumed one, so the timeline has each tick once.
 """
 
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -27,6 +35,9 @@ class ReplayError(Exception):
     """The run folder or its log cannot be read."""
 
 
+_RESUMED_PART = re.compile(r"run\.resume(\d+)\.mcap")
+
+
 def log_path(run: str | Path) -> Path:
     """``run.mcap`` of a run folder (or the file itself)."""
     path = Path(run)
@@ -35,10 +46,49 @@ def log_path(run: str | Path) -> Path:
     if not path.is_file():
         where = f"{run}: no {FILE_NAME} here" if Path(run).is_dir() else f"{run}: no such run folder or file"
         raise ReplayError(f"{where} (a run writes one unless started with --no-log)")
+    _check_magic(path)
+    return path
+
+
+def _check_magic(path: Path) -> None:
     with open(path, "rb") as f:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise ReplayError(f"{path}: not an MCAP file")
-    return path
+
+
+def log_parts(run: str | Path) -> list[Path]:
+    """A run's log parts in order: ``run.mcap`` and each resume's ``run.resumeN.mcap`` (a file: itself alone)."""
+    first = log_path(run)
+    if not Path(run).is_dir():
+        return [first]
+    resumed = sorted((int(m.group(1)), p) for p in first.parent.iterdir()
+                     if p.is_file() and (m := _RESUMED_PART.fullmatch(p.name)))
+    for _, part in resumed:
+        _check_magic(part)
+    return [first, *(part for _, part in resumed)]
+
+
+def _first_tick(path: Path) -> float:
+    """Machine time of a log part's first tick (infinite when it has none)."""
+    return next((m.time for m in read_messages(path, ("/tree",))), math.inf)
+
+
+def joined_messages(parts: list[Path], topics: Iterable[str],
+                    metadata: dict[str, dict[str, str]] | None = None) -> Iterator[LoggedMessage]:
+    """The messages of a log's parts as one log: each part's up to the next part's first tick.
+
+    ``metadata``: the parts' records, a later part's over an earlier one's (the outcome and
+    whether the file is complete are the last part's).
+    """
+    topics = tuple(topics)
+    starts = [_first_tick(part) for part in parts[1:]] + [math.inf]
+    for part, until in zip(parts, starts):
+        found: dict[str, dict[str, str]] = {}
+        for message in read_messages(part, topics, found):
+            if message.time < until - 1e-9:
+                yield message
+        if metadata is not None:
+            metadata.update(found)
 
 
 @dataclass
@@ -64,6 +114,7 @@ class Summary:
     cycles: list[dict[str, Any]] = field(default_factory=list)
     inspections: list[dict[str, Any]] = field(default_factory=list)
     faults: list[dict[str, Any]] = field(default_factory=list)
+    parts: list[str] = field(default_factory=list)  #: the log files read, in order (more than one: resumed)
 
 
 def depth_of(path: str) -> int:
@@ -85,12 +136,13 @@ def tick_order(paths: list[str]) -> list[int]:
 
 
 def summarise(run: str | Path, depth: int = 4) -> Summary:
-    """Read a run log once and gather the summary's parts."""
-    summary = Summary()
+    """Read a run log (all its parts) once and gather the summary's parts."""
+    parts = log_parts(run)
+    summary = Summary(parts=[part.name for part in parts])
     metadata: dict[str, dict[str, str]] = {}
     last_status: dict[str, str] = {}
     order: list[int] | None = None
-    for message in read_messages(log_path(run), SUMMARY_TOPICS, metadata):
+    for message in joined_messages(parts, SUMMARY_TOPICS, metadata):
         data = message.data
         if message.topic == "/tree":
             summary.ticks += 1
@@ -132,6 +184,9 @@ def print_summary(summary: Summary, out: TextIO, path: Path, depth: int) -> None
     head = (f"{path}: mission {run.get('mission', '?')!r} on {run.get('backend', '?')}, seed {run.get('seed', '?')}, "
             f"started {run.get('started_at', '?')}")
     print(head, file=out)
+    if len(summary.parts) > 1:
+        print(f"resumed {len(summary.parts) - 1}x: the log is in {len(summary.parts)} parts "
+              f"({', '.join(summary.parts)}), read as one", file=out)
     span = (f"{summary.ticks} ticks logged, machine time {_seconds(summary.first)}-{_seconds(summary.last)} s"
             if summary.ticks else "no tick logged")
     if outcome:
@@ -186,9 +241,9 @@ class Snapshot:
 
 
 def snapshot(run: str | Path, at: float) -> Snapshot:
-    """The last /tree and /machine/state messages at or before machine time ``at``."""
+    """The last /tree and /machine/state messages at or before machine time ``at`` (over all the log's parts)."""
     tree = state = None
-    for message in read_messages(log_path(run), ("/tree", "/machine/state")):
+    for message in joined_messages(log_parts(run), ("/tree", "/machine/state")):
         if message.time > at + 1e-9:
             if message.topic == "/tree":
                 break  # /tree is in time order: nothing later can be at or before ``at``
@@ -229,6 +284,6 @@ def replay(run: str | Path, out: TextIO, at: float | None = None, depth: int | N
     path = log_path(run)
     if at is None:
         levels = depth or 4
-        print_summary(summarise(path, levels), out, path, levels)
+        print_summary(summarise(run, levels), out, path, levels)
     else:
-        print_snapshot(snapshot(path, at), at, out, depth)
+        print_snapshot(snapshot(run, at), at, out, depth)

@@ -58,13 +58,24 @@ class Check(Behaviour):
 
 
 class Background(Behaviour):
-    """Always running (like the state estimator); restarts afresh after a resume."""
+    """Always running (like the state estimator), counting its own ticks; initialised afresh after a resume, it
+    takes back the count it saved (``resume_state`` / ``load_resume_state``, as EstimateState and UpdateLandscape)."""
 
     restarts_on_resume = True
 
+    def initialise(self) -> None:
+        self.count = self.__dict__.pop("_resumed", {"count": 0})["count"]
+
     def update(self) -> Status:
-        STORE["/background"] = STORE.get("/background", 0) + 1
+        self.count += 1
+        STORE["/background"] = self.count
         return Status.RUNNING
+
+    def resume_state(self) -> dict:
+        return {"count": self.count}
+
+    def load_resume_state(self, state: dict) -> None:
+        self._resumed = state
 
 
 def build() -> Behaviour:
@@ -136,6 +147,7 @@ def test_restored_at_any_quiet_tick_the_rest_of_the_run_is_the_same() -> None:
         rest = run(resumed, 200)
         assert rest == reference[index + 1:], f"restored after tick {index + 1}, the run went another way"
         assert STORE["/done"] == reference_done
+        assert STORE["/background"] == len(reference)  # the whole-mission leaf counted on where it was
         assert resumed.status == Status.SUCCESS
 
         py_trees.blackboard.Blackboard.clear()  # back to the original, which goes on to the next quiet tick
@@ -143,7 +155,7 @@ def test_restored_at_any_quiet_tick_the_rest_of_the_run_is_the_same() -> None:
     assert quiet_ticks >= 8  # item changes, retries and repeats each give one
 
 
-def test_a_leaf_that_runs_all_mission_long_restarts_and_others_running_mean_busy() -> None:
+def test_a_leaf_that_runs_all_mission_long_restarts_with_its_state_and_others_running_mean_busy() -> None:
     fresh_blackboard()
     root = build()
     root.tick_once()  # Dig running: not a point to checkpoint at
@@ -158,8 +170,10 @@ def test_a_leaf_that_runs_all_mission_long_restarts_and_others_running_mean_busy
     resumed = build()
     restore(resumed, node_paths(resumed), saved)
     estimate = next(n for n in resumed.iterate() if n.name == "Estimate")
-    assert estimate.status == Status.INVALID  # initialised afresh on the next tick
+    assert estimate.status == Status.INVALID  # initialised afresh on the next tick ...
     assert all(node.status == Status.INVALID for node in resumed.iterate() if not node.children)
+    resumed.tick_once()
+    assert estimate.count == 4  # ... with the three ticks it had counted before the checkpoint, and this one
 
 
 def test_a_checkpoint_of_another_tree_is_refused() -> None:

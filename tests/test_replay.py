@@ -133,3 +133,51 @@ def test_a_folder_without_a_log_or_a_file_that_is_not_one_is_a_plain_error(tmp_p
     rc, _, err = replay(capsys, tmp_path / "missing")
     assert rc == 2 and "no such run folder" in err
     assert "Traceback" not in err
+
+
+def _write_part(path, ticks, cycles, outcome=None, label="first part"):
+    """A log part as RunLog lays it out: /tree each tick (one node), /cycles as they end, the outcome at the end."""
+    import json
+
+    from mcap.writer import Writer
+
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile="", library="test")
+        schema = writer.register_schema("json", "jsonschema", b"{}")
+        channels = {topic: writer.register_channel(topic, "json", schema) for topic in ("/tree", "/cycles")}
+        for tick, time in ticks:
+            data = {"tick": tick, "status": "RUNNING", "nodes": [{"path": "Mission", "name": "Mission",
+                                                                  "status": "RUNNING", "feedback": f"{label} at {time:.1f}"}]}
+            writer.add_message(channels["/tree"], log_time=int(time * 1e9), data=json.dumps(data).encode(),
+                               publish_time=int(time * 1e9))
+        for cycle in cycles:
+            writer.add_message(channels["/cycles"], log_time=int(cycle["end"] * 1e9), data=json.dumps(cycle).encode(),
+                               publish_time=int(cycle["end"] * 1e9))
+        writer.add_metadata("run", {"mission": "quick", "backend": "sim", "seed": "0"})
+        if outcome is not None:
+            writer.add_metadata("outcome", outcome)
+        writer.finish()
+
+
+def test_a_resumed_run_replays_as_one_log_each_tick_once(tmp_path, capsys):
+    """Killed at 4.6 s after a checkpoint at 3.0 s, resumed from it: the folder's two parts read as one log, the
+    interrupted run's ticks and cycle after the checkpoint left out (the resumed run did them again)."""
+    _write_part(tmp_path / "run.mcap", [(k, 0.1 * k) for k in range(1, 47)],
+                [{"index": 1, "start": 0.5, "end": 2.9, "status": "success"},
+                 {"index": 2, "start": 3.0, "end": 4.5, "status": "success"}])  # the kill's cycle: redone
+    _write_part(tmp_path / "run.resume1.mcap", [(k, 0.1 * k) for k in range(31, 81)],
+                [{"index": 2, "start": 3.1, "end": 6.0, "status": "success"}],
+                outcome={"status": "success", "reason": "the tree succeeded", "wall_s": "9.0"}, label="resumed")
+    summary = summarise(tmp_path)
+    assert summary.parts == ["run.mcap", "run.resume1.mcap"]
+    assert summary.ticks == 80 and (summary.first, summary.last) == pytest.approx((0.1, 8.0))
+    assert [(c["index"], c["end"]) for c in summary.cycles] == [(1, 2.9), (2, 6.0)]
+    assert summary.complete and summary.metadata["outcome"]["status"] == "success"
+    rc, text, err = replay(capsys, tmp_path)
+    assert rc == 0, err
+    assert "resumed 1x" in text and "ended: success" in text
+    rc, text, _ = replay(capsys, tmp_path, "--at", "4.0")  # after the checkpoint: the resumed run's tick
+    assert rc == 0 and "tick 40 at 4.0 s" in text and "resumed at 4.0" in text and "first part" not in text
+    # one part alone is still one log
+    assert summarise(tmp_path / "run.mcap").ticks == 46

@@ -1,7 +1,7 @@
 """End to end: `earthcut run missions/quick.yaml` in simulation with the real plugins, judged on the sim's truth.
 
-Slow (minutes): the whole mission, then two short runs for determinism and one with the
-unconstrained MPC. The checks use what the simulator says (its true terrain, the
+Slow (minutes): the whole mission, then two short runs for determinism and two on a machine with
+smaller pumps, with the unconstrained tracker and with the MPC. The checks use what the simulator says (its true terrain, the
 pressures it measured) and recompute the report's figures from grids.npz.
 """
 
@@ -98,7 +98,16 @@ def test_same_seed_same_report(tmp_path):
     assert first == second
 
 
-def test_unconstrained_mpc_demands_more_than_the_pump_gives(tmp_path):
-    report = _run(tmp_path, "unconstrained", {"mpc: osqp": "mpc: unconstrained",
-                                              "max_duration_s: 900": "max_duration_s: 60"})
-    assert report["limits"]["max_flow_ratio"] > 1.0 or report["limits"]["max_power_ratio"] > 1.0
+def test_without_constraints_the_tracker_asks_more_than_the_pump_gives_and_with_them_it_does_not(tmp_path):
+    """The paper's ablation (Fig. 10c) on the mission: a machine whose pumps give 160 L/min each, not 250, so
+    the planner's references (timed with the cylinders' reference speeds, which the pumps no longer cover
+    together) ask for more oil than there is. The first 60 s of the quick mission with the constraint-free
+    tracker and with the MPC, judged on the simulator's own valve openings (the report's limit ratios)."""
+    machine = (MISSIONS / "machines" / "hx300.yaml").read_text()
+    assert "pump_flow_lpm: 250" in machine
+    (tmp_path / "weak.yaml").write_text(machine.replace("pump_flow_lpm: 250", "pump_flow_lpm: 160"))
+    weak = {"machine: hx300": f"machine: {tmp_path / 'weak.yaml'}", "max_duration_s: 900": "max_duration_s: 60"}
+    free = _run(tmp_path, "unconstrained", {**weak, "mpc: osqp": "mpc: unconstrained"})
+    assert max(free["limits"]["max_flow_ratio"], free["limits"]["max_power_ratio"]) > 1.05
+    kept = _run(tmp_path, "constrained", weak)
+    assert kept["limits"]["max_flow_ratio"] <= 1.01 and kept["limits"]["max_power_ratio"] <= 1.01

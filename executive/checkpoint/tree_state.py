@@ -8,13 +8,15 @@ each node's status and feedback, a composite's current child, a ``Retry``'s fail
 next tick would have gone: a ``RUNNING`` composite with memory resumes at its current
 child, a ``RUNNING`` decorator is not re-initialised.
 
-What a leaf keeps inside itself is not restored: leaves come back ``INVALID``, as
+What a task leaf keeps inside itself is not restored: leaves come back ``INVALID``, as
 never ticked (their ``terminate`` may rely on an ``initialise`` this process never ran),
 and a checkpoint is only taken at a *quiet* tick (:func:`busy_leaves` is empty), when no
 task leaf is running — so none is cut off midway. Leaves that run for the whole mission
-(``restarts_on_resume``: the state estimator, the map update) initialise afresh on the
-first tick after a resume; the state they build lives in plugins and on the
-blackboard, which the checkpoint saves separately. A composite looks at a child's status
+(``restarts_on_resume``: the state estimator, the map update) are running at every tick;
+they initialise afresh on the first tick after a resume and then take back what they
+held (``resume_state()`` saved, ``load_resume_state()`` hands it back: the joint filter's
+estimate, the scans not yet fused and the map's update schedule), so the resumed run goes
+on as the uninterrupted one would have. A composite looks at a child's status
 only right after ticking it, so the leaves' lost end statuses change no decision (a
 ``Parallel`` with ``synchronise`` would re-run its finished leaves: earthcut's trees do
 not synchronise).
@@ -49,6 +51,7 @@ class NodeState:
     item: int | None = None  #: ForEach: index of the current item in its source list (-1: exhausted)
     finish_time: float | None = None  #: MachineTimeout: machine time of the deadline
     final_status: str | None = None  #: OneShot: the latched result
+    leaf_state: Any = None  #: a whole-mission leaf's own state (its ``resume_state()``)
 
 
 def restarts_on_resume(node: Behaviour) -> bool:
@@ -87,6 +90,9 @@ def _capture(node: Behaviour) -> NodeState:
         extra["finish_time"] = node.finish_time
     elif isinstance(node, decorators.OneShot) and node.final_status is not None:
         extra["final_status"] = node.final_status.value
+    if not node.children and restarts_on_resume(node) and node.status == Status.RUNNING \
+            and callable(getattr(node, "resume_state", None)):
+        extra["leaf_state"] = node.resume_state()
     return NodeState(status=node.status.value, feedback=node.feedback_message, **extra)
 
 
@@ -101,6 +107,8 @@ def _restore(node: Behaviour, state: NodeState) -> None:
         status = Status.INVALID  # a leaf's end (or restart) lives in its instance, which is new: it starts afresh
     node.status = status
     node.feedback_message = state.feedback
+    if state.leaf_state is not None and callable(getattr(node, "load_resume_state", None)):
+        node.load_resume_state(state.leaf_state)  # taken back on its first initialise
     if isinstance(node, composites.Composite):
         node.current_child = None if state.child is None else node.children[state.child]
     if isinstance(node, decorators.Retry) and state.failures is not None:
