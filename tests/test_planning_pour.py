@@ -14,7 +14,8 @@ import pytest
 
 from earthcut.model import BasePose, GridSpec
 from earthcut.model.grid import HeightMap
-from earthcut.model.terrain import SlopeTerrain, heights
+from earthcut.model.terrain import PlaneTerrain, SlopeTerrain, heights
+from earthcut.model.work_share import polygon_contains
 from earthcut.plugins.planning import ProfileKind
 from earthcut.plugins.planning.planner import ExcavationPlanner
 
@@ -76,3 +77,25 @@ def test_a_pass_that_must_end_at_once_gives_way_to_one_entered_nearer(machine):
     assert plan.expected_volume > 0.1
     tip = plan.profile.tip[plan.profile.grading]
     assert tip[:, 0].min() < 7.2  # into the soil left over the lowest metre of the face (r = 6.45-7.35 m)
+
+
+def test_a_pass_entered_down_the_batter_beyond_the_share_is_not_cut_short_by_its_empty_bucket(machine, planner):
+    """The quick mission's third cycle: the share (x = 6-8 m) lowered 15 cm into a 10 deg slope, the pass entered
+    at ~9.1 m, beyond it, down the batter (steeper than loose soil stands) with its bucket tilted past the spill
+    angle but empty. Nothing can pour from an empty bucket: the pass goes on over the share. (It ended on the
+    batter after 0.03 m^3; a mission spent two cycles on such passes before one took the 1.1 m^3.)"""
+    xs, ys = GRID.centres()
+    ground = SlopeTerrain(kind="slope", angle=10.0, direction=0.0, toe=5.0, height=1.0)
+    current = heights(ground, xs, ys) - np.where((xs > 6.0) & (xs < 8.6) & (np.abs(ys) < 1.0), 0.15, 0.0)
+    share = np.array([[6.0, -1.0], [8.0, -1.0], [8.0, 1.0], [6.0, 1.0]])
+
+    def region(x, y):
+        return polygon_contains(share, np.asarray(x, float), np.asarray(y, float), edge=1.0)
+
+    start = machine.kinematics.ik_one(6.0, 4.0, np.radians(-160.0), 0.07)
+    plan = planner.plan_cycle(HeightMap(GRID, current), PlaneTerrain(kind="plane", height=0.0), BasePose(), 0.07,
+                              start, (4.0, -4.6), kind=ProfileKind.TIP_GRADING, region=region)
+    assert plan.ok and plan.kind == ProfileKind.TIP_GRADING, plan.message
+    assert plan.profile.volume >= 0.8  # the share's soil above the grading line in this plane: ~1.1 m^3
+    grading = plan.profile.tip[plan.profile.grading]
+    assert grading[:, 0].min() <= 6.2  # graded across the share to its near edge

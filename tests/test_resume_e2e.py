@@ -6,7 +6,8 @@ is flushed), then `earthcut run --resume DIR` continues it. Judged against the s
 mission run without interruption, with the same seed (the shared ``quick_run``), on the
 simulator's true terrain: the resumed run succeeds, reports one resume, has every cycle
 once (the interrupted one started again from its beginning, none lost, none finished
-twice), and ends within 1 cm of the uninterrupted run's final error.
+twice), and ends within 1 cm of the uninterrupted run's final error — in fact with the same one: the
+resumed run is the uninterrupted run, cycle for cycle.
 """
 
 from __future__ import annotations
@@ -84,6 +85,17 @@ def test_every_cycle_is_there_once_and_none_was_lost(resumed, quick_run):
     # the interrupted cycle began again at the checkpoint: the first one after it starts one tick later
     after = cycles[len(before)]
     assert checkpoint_time < after["start"] <= checkpoint_time + 0.11
+
+
+def test_after_the_resume_the_run_is_the_uninterrupted_one(resumed, quick_run):
+    """Everything that decides the run's course is in the checkpoint or starts afresh with each reference (the MPC's
+    solver): the resumed run's cycles after the checkpoint are the uninterrupted run's too, to the tick."""
+    _, report, _, _ = resumed
+    keys = ("index", "kind", "planned_kind", "start", "end", "expected_volume", "status")
+    assert [{k: c[k] for k in keys} for c in report["cycles"]["list"]] == [{k: c[k] for k in keys}
+                                                                          for c in quick_run["cycles"]["list"]]
+    assert report["machine_time_s"] == quick_run["machine_time_s"]
+    assert report["final_error"] == quick_run["final_error"]
 
 
 def test_the_resumed_run_ends_where_the_uninterrupted_one_does(resumed, quick_run):

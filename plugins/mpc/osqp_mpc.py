@@ -73,9 +73,18 @@ class OsqpMpc(CheckedTickMpc):
         self._plan: LocalTrajectory | None = None
         #: the problem of the last tick (for inspection and the reference formulation in tests)
         self.last_problem: TrackingProblem | None = None
+        self._nominal = self.assembler.values(self._nominal_problem())
+        self._new_solver()
+
+    def _new_solver(self) -> None:
+        """OSQP set up afresh on the nominal problem. Its step size adapts solve by solve (``adaptive_rho``) and
+        its factorisation follows the matrices last passed, so a solver that has tracked one reference would
+        start the next from where that one left it: a new reference starts from this instead, which makes
+        a reference's ticks depend on it alone (a run resumed from a checkpoint goes on as the uninterrupted
+        one: tests/test_resume_e2e.py)."""
+        cfg: OsqpMpcConfig = self.config  # type: ignore[assignment]
+        values = self._nominal
         self._solver = osqp.OSQP()
-        nominal = self._nominal_problem()
-        values = self.assembler.values(nominal)
         self._solver.setup(self.layout.P.matrix(values.Px), values.q, self.layout.A.matrix(values.Ax),
                            values.l, values.u, verbose=False, warm_starting=True, polishing=cfg.polishing,
                            check_dualgap=False, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel, max_iter=cfg.max_iter,
@@ -95,6 +104,7 @@ class OsqpMpc(CheckedTickMpc):
         super().reset()
         self._previous = None
         self._plan = None
+        self._new_solver()
 
     def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,
               stop_args: dict, start: float) -> MpcResult:

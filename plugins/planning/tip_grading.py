@@ -146,6 +146,9 @@ EMPTY_TILT = np.radians(120.0)
 LOOSE_SLOPE = np.radians(30.0)
 #: How far below the ground the edge counts as cutting (a tilted bucket holds what it drags through soil) [m].
 IN_SOIL = 0.01
+#: Soil a bucket must hold beyond what its tilt keeps for a pour to count [m^3]: an (all but) empty bucket tilted
+#: past the spill angle pours nothing (a pass entered down a batter starts so, its first knots holding ~0).
+POUR_MIN = 0.01
 
 
 def holding(arm: ArmModel, bucket_angle: ArrayLike, capacity: float) -> FloatArray:
@@ -160,18 +163,18 @@ def would_pour(arm: ArmModel, plane: ExcavationPlane, path: FloatArray, tip: Flo
     """Per knot of a pass: the bucket would pour out some of what it holds, and the soil would run away.
 
     Out of the soil (the edge on ground already at the line, nothing to cut under it), with more
-    in it than it holds tilted as it is (:func:`holding`), where the line is a face steeper than
-    loose soil stands (:data:`LOOSE_SLOPE`): round the crest of a face the bucket turns down with
-    the line, and what it collected on the bench would fall down the face to its toe. (On a floor
-    what pours over the edge lands in front of it, where the pass collects it again.) The pass
-    ends before that (and curls out); the face gets a pass of its own. ``travel``: the line's
-    direction of travel per plane bin.
+    in it than it holds tilted as it is (:func:`holding`; by :data:`POUR_MIN` or more), where the
+    line is a face steeper than loose soil stands (:data:`LOOSE_SLOPE`): round the crest of a face
+    the bucket turns down with the line, and what it collected on the bench would fall down the
+    face to its toe. (On a floor what pours over the edge lands in front of it, where the pass
+    collects it again.) The pass ends before that (and curls out); the face gets a pass of its
+    own. ``travel``: the line's direction of travel per plane bin.
     """
     pose = arm.pose_of(path)
     ground = plane.at(plane.current_max, tip[:, 0])
     out_of_soil = tip[:, 1] >= ground - IN_SOIL
     face = incline(travel[plane.bin_of(tip[:, 0])]) > LOOSE_SLOPE
-    return out_of_soil & face & (volumes > holding(arm, pose.bucket_angle, capacity))
+    return out_of_soil & face & (volumes > holding(arm, pose.bucket_angle, capacity) + POUR_MIN)
 
 
 #: Soil above the "done" line (target + done tolerance) a pass must take to be worth a cycle [m^3].
