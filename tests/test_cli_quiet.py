@@ -73,6 +73,24 @@ def test_no_command_prints_the_pybullet_banner_not_even_one_that_simulates():
     assert result.stdout == "imported\n" and BANNER not in result.stderr
 
 
+def test_a_client_connecting_prints_nothing_on_stdout_also_when_python_captures_it():
+    """PyBullet prints ``argv[0]=`` on C's stdout when a client connects; a caller that quiets Python's stdout
+    with a StringIO (a benchmark running a mission) must not get it on descriptor 1 either: `earthcut bench
+    reliability --json` printed it before its JSON."""
+    code = ("import contextlib, io\n"
+            "from earthcut.backends.sim.backend import SimBackend\n"
+            "from earthcut.backends.sim import scenarios\n"
+            "from earthcut.model import load_machine\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    backend = SimBackend(load_machine(), scenarios.flat_site(), scenarios.quiet(), seed=0)\n"
+            "    backend.start()\n"
+            "    backend.close()\n"
+            "print('done')\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == "done\n"
+
+
 def test_version(capsys):
     with pytest.raises(SystemExit) as caught:
         cli.main(["--version"])

@@ -99,14 +99,20 @@ bullet_client: Any = _OnFirstUse("pybullet_utils.bullet_client")
 @contextlib.contextmanager
 def _c_stdout_silenced():
     """Silence C-level stdout: PyBullet prints ``argv[0]=`` there when a client connects,
-    which would corrupt machine-readable output (``earthcut bench --json``)."""
+    which would corrupt machine-readable output (``earthcut bench --json``). C's stdout is
+    descriptor 1 whatever Python's ``sys.stdout`` is: also with that captured in a
+    ``StringIO`` (a benchmark quieting a mission it runs), descriptor 1 is what to silence."""
     try:
         fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to protect
+    except (AttributeError, OSError, ValueError):  # Python's stdout is captured: C's is still descriptor 1
+        fd = 1
+    with contextlib.suppress(AttributeError, OSError, ValueError):
+        sys.stdout.flush()
+    try:
+        saved = os.dup(fd)
+    except OSError:  # no such descriptor (an embedding host): nothing to protect
         yield
         return
-    sys.stdout.flush()
-    saved = os.dup(fd)
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), fd)
