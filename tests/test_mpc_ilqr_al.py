@@ -15,6 +15,7 @@ from importlib.metadata import entry_points
 import numpy as np
 import pydantic
 import pytest
+from mpc_sim_loop import mpc_on_sim
 
 from earthcut.backends.sim import scenarios as sim_scenarios
 from earthcut.backends.sim.backend import SimBackend
@@ -176,18 +177,11 @@ def test_power_and_flow_limits_hold_on_the_simulator(machine):
                          seed=1)
     backend.start()
     backend.place_arm(q0)
-    mpc, estimator = IlqrAlMpc(weak), JointFilter(weak)
-    command, start, flow, power = np.zeros(4), backend.now(), [], []
-    for _ in range(90):
-        result = mpc.track(estimator.update(backend.state(), command), reference, backend.now() - start)
-        assert result.ok, result.reason
-        command = result.command
-        backend.command(result.actuator_command())
-        for _ in range(10):
-            backend.advance(0.01)
-            spool = backend.actuators.spool
-            flow.append(hyd.pump_flow(spool) / hyd.pump_flow_max)
-            power.append(hyd.power(spool, backend.true_pressures) / hyd.power_max)
+    flow, power = [], []
+    for _ in mpc_on_sim(backend, IlqrAlMpc(weak), JointFilter(weak), reference, 90):
+        spool = backend.actuators.spool
+        flow.append(hyd.pump_flow(spool) / hyd.pump_flow_max)
+        power.append(hyd.power(spool, backend.true_pressures) / hyd.power_max)
     backend.close()
     assert max(flow) > 0.99 and max(power) > 0.97  # both limits active
     assert max(flow) <= 1.01 and max(power) <= 1.01

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from mpc_sim_loop import mpc_on_sim
 
 from earthcut.backends.sim import scenarios as sim_scenarios
 from earthcut.backends.sim.backend import SimBackend
@@ -60,23 +61,16 @@ def test_a_cylinder_stalled_on_rock_does_not_take_more_than_the_engine_gives(mac
     backend.start()
     try:
         backend.place_arm(q0)
-        mpc, estimator = plugin(machine), JointFilter(machine)
-        command, start, power, stalled = np.zeros(4), backend.now(), [], 0
-        for _ in range(50):
-            result = mpc.track(estimator.update(backend.state(), command), reference, backend.now() - start)
-            assert result.ok, result.reason
-            command = result.command
-            backend.command(result.actuator_command())
-            for _ in range(10):
-                backend.advance(0.01)
-                spool, pressures = backend.actuators.spool, np.asarray(backend.true_pressures)
-                # what the opened valves pass, at the side each feeds: area x opening x pressure, summed
-                supply = np.where(spool >= 0.0, pressures[:, 0], pressures[:, 1])
-                area = np.where(spool >= 0.0, hyd.extend_area, hyd.retract_area)
-                power.append(float(np.sum(area * np.abs(spool) * supply)) / hyd.power_max)
-                rate = np.abs(backend.state().q_rate[1:])
-                stalled += bool(np.any((pressures[1:].max(axis=1) > 0.95 * hyd.relief_pressure)
-                                       & (np.abs(spool[1:]) > 3.0 * rate + 0.05)))
+        power, stalled = [], 0
+        for _ in mpc_on_sim(backend, plugin(machine), JointFilter(machine), reference, 50):
+            spool, pressures = backend.actuators.spool, np.asarray(backend.true_pressures)
+            # what the opened valves pass, at the side each feeds: area x opening x pressure, summed
+            supply = np.where(spool >= 0.0, pressures[:, 0], pressures[:, 1])
+            area = np.where(spool >= 0.0, hyd.extend_area, hyd.retract_area)
+            power.append(float(np.sum(area * np.abs(spool) * supply)) / hyd.power_max)
+            rate = np.abs(backend.state().q_rate[1:])
+            stalled += bool(np.any((pressures[1:].max(axis=1) > 0.95 * hyd.relief_pressure)
+                                   & (np.abs(spool[1:]) > 3.0 * rate + 0.05)))
     finally:
         backend.close()
     assert stalled >= 50  # half a second or more with a cylinder at relief, its spool open and hardly moving
