@@ -5,9 +5,9 @@
 # target) cannot be cut to the target. The executive finds the rock where the bucket
 # stalls on it (relief pressure held with the cutting edge still), raises the target over
 # it, finishes what can be finished and reports the area left (report.json: hard_ground).
-# Seed 0 (2026-12-17): success after 139 s of machine time (81 s wall), two stalls, both on the
-# rock; 0.44 m^2 reported left (where the rock really stands above the target: 0.48 m^2); the
-# diggable cells 6.4 cm from the target on average, all within 10 cm.
+# Seed 0 (2026-12-17): success after 172 s of machine time, three stalls, all on the rock;
+# 0.49 m^2 reported left (where the rock really stands above the target: 0.48 m^2); 3.1 cm
+# mean |error| against what could be reached.
 #
 #   earthcut run missions/faults/bedrock.yaml
 name: bedrock
