@@ -148,7 +148,7 @@ LOOSE_SLOPE = np.radians(30.0)
 IN_SOIL = 0.01
 #: Soil a bucket must hold beyond what its tilt keeps for a pour to count [m^3]: an (all but) empty bucket tilted
 #: past the spill angle pours nothing (a pass entered down a batter starts so, its first knots holding ~0).
-POUR_MIN = 0.01
+POUR_MIN = 0.001
 
 
 def holding(arm: ArmModel, bucket_angle: ArrayLike, capacity: float) -> FloatArray:
