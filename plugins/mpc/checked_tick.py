@@ -44,9 +44,10 @@ class CheckedTickMpc(MpcPlugin, abc.ABC):
                 checked = self._from_spools(float(time), checked)
                 times = self.builder.time_grid(float(time))
                 result = self._tick(times, checked, reference, float(t_ref), stop_args, start)
-                self.spools.sent(float(time), np.clip(checked.v0, -self.builder.velocity_max,
-                                                      self.builder.velocity_max), result.command, result.hold)
-                return result
+                if result.ok:
+                    self.spools.sent(float(time), np.clip(checked.v0, -self.builder.velocity_max,
+                                                          self.builder.velocity_max), result.command, result.hold)
+                    return result
         except Exception as exc:  # a tick must never take the executive down
             result = self._fail(stop_args, start, MpcError.UNKNOWN, f"{type(exc).__name__}: {exc}")
         self.spools.clear()  # a safe stop: the backend goes neutral its own way; measure again after it
@@ -58,16 +59,15 @@ class CheckedTickMpc(MpcPlugin, abc.ABC):
 
     @property
     def spools(self) -> SpoolState:
-        """The cylinders' spool states implied by the commands this plugin sent (:mod:`.spool_state`)."""
+        """The valves' spool states implied by the commands this plugin sent (:mod:`.spool_state`)."""
         spools = self.__dict__.get("_spools")
         if spools is None:
             spools = self.__dict__["_spools"] = SpoolState(self.builder.time_constant)
         return spools
 
     def _from_spools(self, time: float, inputs: TickInputs) -> TickInputs:
-        """``inputs`` with the cylinders' start velocities the spool states the commands sent imply, where known:
-        the flow the pump delivers, also for a cylinder stalled at relief (the swing's, inertia-limited, stays
-        measured)."""
+        """``inputs`` with the start velocities the spool states the commands sent imply, where known: the flow the
+        pump delivers, also for a cylinder stalled at relief or a swing accelerating at relief."""
         spools = self.spools.at(time)
         if spools is None:
             return inputs

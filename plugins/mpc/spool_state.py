@@ -1,4 +1,4 @@
-"""Where the cylinders' valve spools stand, from the commands the MPC itself sent.
+"""Where the valve spools stand (swing and cylinders), from the commands the MPC itself sent.
 
 The prediction model's velocity state is the flow the opened valves pass (the lagged
 valve reference, :mod:`.problem`): that is what the pump must deliver and what the power
@@ -7,12 +7,13 @@ valve. A cylinder stalled against hard ground stands still with its spool open, 
 going over the relief valve: started from the measured velocity, the model believes the
 spool nearly shut, keeps commanding it open, and the pump is asked for more power than the
 model sees (``face45_sandy``: 1.13 of the limit demanded at 344 bar while the plan showed
-0.66). The spool's own state needs no sensor: it is the first-order lag (time constant
-``tau``) of the references sent, each held for its ``hold`` and neutral after it.
+0.66); so does a swing accelerating against its inertia at relief. The spool's own state
+needs no sensor: it is the first-order lag (time constant ``tau``) of the references sent,
+each held for its ``hold`` and neutral after it.
 
 The estimate is kept only between the ticks of one reference (``clear()`` at a reset: the
-executive may have commanded the valves otherwise in between) and only across a gap no
-longer than ``max_gap``; otherwise the caller uses the measured velocity.
+executive may have commanded the valves otherwise in between; and after a safe stop) and
+only across a gap no longer than ``max_gap``; otherwise the caller uses the measured velocity.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 class _Sent:
     time: float
     start: np.ndarray  # (4,) spool state when the command was sent
-    command: np.ndarray  # (4,) the cylinders' valve references sent
+    command: np.ndarray  # (4,) the valve references sent
     hold: float  # how long the backend holds it before going neutral [s]
 
 
@@ -52,7 +53,7 @@ class SpoolState:
         return self._lag(state, np.zeros(4), time - sent.time - held)  # neutral once the hold ran out
 
     def sent(self, time: float, start: np.ndarray, command: np.ndarray, hold: float) -> None:
-        """Record the command sent at ``time`` from spool states ``start`` (both the cylinders' (4,))."""
+        """Record the command sent at ``time`` from spool states ``start`` (both (4,): swing, boom, stick, bucket)."""
         command = np.asarray(command, dtype=float)
         start = np.asarray(start, dtype=float)
         if command.shape != (4,) or start.shape != (4,) or not (np.all(np.isfinite(command))
