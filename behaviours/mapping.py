@@ -46,6 +46,8 @@ class UpdateLandscape(Leaf):
     #: runs all mission long; after a resume it goes on with the scans not yet fused and its schedule
     #: (``resume_state``; the map itself is in its plugin's state)
     restarts_on_resume = True
+    #: what :meth:`resume_state` keeps: the scans and configurations since the last update, and when the next is due
+    RESUMED = ("_scans", "_swept", "_scan_times", "_next_update", "_driving", "updates")
     requires = ("mapping",)
     outputs = {
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate with variances"),
@@ -69,9 +71,6 @@ class UpdateLandscape(Leaf):
             for name, value in resumed.items():
                 setattr(self, name, value)
             self.feedback_message = "going on from the checkpoint"
-
-    #: what :meth:`resume_state` keeps: the scans and configurations since the last update, and when the next is due
-    RESUMED = ("_scans", "_swept", "_scan_times", "_next_update", "_driving", "updates")
 
     def resume_state(self) -> dict:
         return {name: getattr(self, name) for name in self.RESUMED}
