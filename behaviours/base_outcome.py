@@ -98,12 +98,8 @@ class BaseLocationUnfinished(Leaf):
     def _record(self, index: int, reason: str) -> None:
         """The reason as a fault in the report (a warning: the mission goes on), its code the failed step's."""
         code = code_in(reason)
-        try:
-            now = self.context.now()
-        except Exception:  # noqa: BLE001 - no clock bound (a tree without a backend): still recorded
-            now = float("nan")
         self.context.log.faults.append(Fault(int(code) if code is not None else 0, f"base location {index + 1}",
-                                             f"left unfinished: {reason}", now, FaultSeverity.WARNING))
+                                             f"left unfinished: {reason}", self.fault_time(), FaultSeverity.WARNING))
 
 
 class FinishedEarlier(Leaf):

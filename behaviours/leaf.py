@@ -112,13 +112,16 @@ class Leaf(py_trees.behaviour.Behaviour):
         target = self.context.plugins[family] if plugin is None else plugin
         return guarded(target, family, method, passthrough, on_fault=self._record_plugin_fault)
 
-    def _record_plugin_fault(self, fault: PluginFault) -> None:
+    def fault_time(self) -> float:
+        """Machine time to stamp a fault this leaf records with (NaN with no clock bound: still recorded)."""
         try:
-            now = self.context.now()
-        except Exception:  # noqa: BLE001 - no clock (no backend bound): the fault is still recorded
-            now = float("nan")
+            return self.context.now()
+        except Exception:  # noqa: BLE001 - no clock (no backend bound)
+            return float("nan")
+
+    def _record_plugin_fault(self, fault: PluginFault) -> None:
         self.context.log.faults.append(Fault(int(fault.code), f"{fault.family}:{fault.plugin}",
-                                             f"{self.name}: {fault.text}", now, FaultSeverity.STOP))
+                                             f"{self.name}: {fault.text}", self.fault_time(), FaultSeverity.STOP))
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         """py_trees' tick, with a :class:`PluginFault` that ``initialise`` or ``update`` let through turned into
