@@ -94,7 +94,10 @@ def test_cycles_converge_to_the_target(machine, planner, target):
     assert last.outcome == Outcome.NOTHING_TO_DIG, last.message
     kinds = [plan.kind for plan, _ in history if plan.ok]
     assert kinds[0] == ProfileKind.NORMAL and ProfileKind.TIP_GRADING in kinds
-    first_grade = kinds.index(ProfileKind.TIP_GRADING)
+    # grading chosen for itself (not normal digging's fallback when it finds no cut: "...; tip grading instead")
+    graded = [plan.kind == ProfileKind.TIP_GRADING and plan.message.startswith("tip grading")
+              for plan, _ in history if plan.ok]
+    first_grade = graded.index(True)
     assert ProfileKind.NORMAL not in kinds[first_grade:]  # no soil piled up here: no switching back
     assert len(kinds) <= 12
     # the lane of the plane over the stretch grading reaches

@@ -18,6 +18,7 @@ from earthcut.model.terrain import PlaneTerrain, SlopeTerrain, heights
 from earthcut.model.work_share import polygon_contains
 from earthcut.plugins.planning import ProfileKind
 from earthcut.plugins.planning.planner import ExcavationPlanner
+from soil_replay import replay
 
 TARGET = SlopeTerrain(kind="slope", angle=45.0, direction=0.0, toe=6.5, height=1.5)  # crest at 8.0 m
 GRID = GridSpec.covering((-4.0, 14.0), (-4.0, 4.0), 0.1)
@@ -98,4 +99,27 @@ def test_a_pass_entered_down_the_batter_beyond_the_share_is_not_cut_short_by_its
     assert plan.ok and plan.kind == ProfileKind.TIP_GRADING, plan.message
     assert plan.profile.volume >= 0.8  # the share's soil above the grading line in this plane: ~1.1 m^3
     grading = plan.profile.tip[plan.profile.grading]
-    assert grading[:, 0].min() <= 6.2  # graded across the share to its near edge
+    # graded into the share (not cut short on the batter), and curled out before the edge leaves the soil with
+    # more than the tilted bucket keeps: the share's near edge is the ground the bucket climbs out onto
+    assert grading[:, 0].min() <= 7.0
+
+
+@pytest.mark.parametrize("layer", [0.10, 0.15, 0.25])
+def test_the_curl_out_at_the_crest_keeps_what_the_pass_collected(machine, planner, layer):
+    """The pass that grades a bench ends at its crest; its curl-out must not pour the load down the face.
+
+    Measured on the simulator's soil model (the cut replayed through it, :mod:`soil_replay`): the curl-out
+    started at the crest, the edge out of the soil with the bucket tilted past its spill angle, poured
+    0.06 m^3 of a 0.19 m^3 load (15 cm on the bench) and 0.24 of 0.36 m^3 (25 cm): the toe mounds of the
+    slope45 mission's finished lanes. Curled out earlier, still in the soil, it keeps it all."""
+    xs, ys = GRID.centres()
+    ground = heights(TARGET, xs, ys) + np.where(xs > 8.1, layer, 0.0)
+    start = machine.kinematics.ik_one(6.0, 4.0, np.radians(-160.0), np.pi / 2)
+    plan = planner.plan_cycle(HeightMap(GRID, ground), TARGET, BasePose(), 0.0, start, (0.0, 6.5),
+                              kind=ProfileKind.TIP_GRADING)
+    assert plan.ok and plan.kind == ProfileKind.TIP_GRADING, plan.message
+    profile = plan.profile
+    sim = replay(machine, profile.tip, planner.arm.pose_of(profile.q).bucket_angle, float(profile.q[0, 0]), GRID,
+                 ground)
+    assert sim.taken >= 0.8 * plan.expected_volume  # the pass did grade the bench
+    assert sim.poured <= 0.01, sim.pours

@@ -144,8 +144,16 @@ def curl_out(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, q_end
 EMPTY_TILT = np.radians(120.0)
 #: Slope of the line beyond which soil poured onto it runs down to its toe [rad] ([E] loose soil stands at 30-40 deg).
 LOOSE_SLOPE = np.radians(30.0)
-#: How far below the ground the edge counts as cutting (a tilted bucket holds what it drags through soil) [m].
+#: How far below the mapped ground the edge counts as cutting (a tilted bucket holds what it drags through soil) [m].
 IN_SOIL = 0.01
+#: The same on a face steeper than loose soil stands, where what pours runs down to the toe [m]: the map's error on
+#: a face (2-3 cm) and the tracking error (mean 5-7 mm, peaks 3 cm) on top of :data:`IN_SOIL`. At 1 cm a finishing
+#: pass went on down a face whose last centimetres the map overstated, and the simulator's bucket, out of the soil,
+#: poured 0.07-0.09 m^3 onto it three times in one slope45 finishing run.
+FACE_IN_SOIL = 0.03
+#: What a bucket may hold beyond its tilt's share where it is within :data:`FACE_IN_SOIL` of a face's surface [m^3]:
+#: the shavings of a shallow entry down a batter are no risk; 20 litres spread on a 1.45 m wide toe is ~5 cm.
+POUR_RISK = 0.02
 #: Soil a bucket must hold beyond what its tilt keeps for a pour to count [m^3]: an (all but) empty bucket tilted
 #: past the spill angle pours nothing (a pass entered down a batter starts so, its first knots holding ~0).
 POUR_MIN = 0.001
@@ -158,23 +166,32 @@ def holding(arm: ArmModel, bucket_angle: ArrayLike, capacity: float) -> FloatArr
     return capacity * np.clip((EMPTY_TILT - tilt) / (EMPTY_TILT - arm.spill_angle), 0.0, 1.0)
 
 
+def pour_excess(arm: ArmModel, plane: ExcavationPlane, path: FloatArray, tip: FloatArray,
+                volumes: FloatArray, capacity: float, in_soil: float = IN_SOIL) -> FloatArray:
+    """Per knot: what the bucket holds beyond what it keeps tilted as it is, where it is out of the soil
+    (the edge on ground already at its height, nothing to cut under it) [m^3]; 0 in the soil, where the
+    bucket drags its load along and keeps it. ``volumes``: what it holds at each knot; ``in_soil``: how far below
+    the mapped ground the edge must be to count as in it."""
+    pose = arm.pose_of(path)
+    ground = plane.at(plane.current_max, tip[:, 0])
+    out_of_soil = tip[:, 1] >= ground - in_soil
+    return np.where(out_of_soil, np.clip(volumes - holding(arm, pose.bucket_angle, capacity), 0.0, None), 0.0)
+
+
 def would_pour(arm: ArmModel, plane: ExcavationPlane, path: FloatArray, tip: FloatArray, volumes: FloatArray,
                capacity: float, travel: FloatArray) -> NDArray[np.bool_]:
     """Per knot of a pass: the bucket would pour out some of what it holds, and the soil would run away.
 
-    Out of the soil (the edge on ground already at the line, nothing to cut under it), with more
-    in it than it holds tilted as it is (:func:`holding`; by :data:`POUR_MIN` or more), where the
-    line is a face steeper than loose soil stands (:data:`LOOSE_SLOPE`): round the crest of a face
-    the bucket turns down with the line, and what it collected on the bench would fall down the
-    face to its toe. (On a floor what pours over the edge lands in front of it, where the pass
-    collects it again.) The pass ends before that (and curls out); the face gets a pass of its
-    own. ``travel``: the line's direction of travel per plane bin.
+    Out of the soil, with more in it than it holds tilted as it is (:func:`pour_excess`; by
+    :data:`POUR_MIN` or more, or by :data:`POUR_RISK` with the edge within :data:`FACE_IN_SOIL` of the surface), where the line is a face steeper than loose soil stands
+    (:data:`LOOSE_SLOPE`): round the crest of a face the bucket turns down with the line, and what it
+    collected on the bench would fall down the face to its toe. (On a floor what pours over the edge
+    lands in front of it, where the pass collects it again.) The pass ends before that (and curls
+    out); the face gets a pass of its own. ``travel``: the line's direction of travel per plane bin.
     """
-    pose = arm.pose_of(path)
-    ground = plane.at(plane.current_max, tip[:, 0])
-    out_of_soil = tip[:, 1] >= ground - IN_SOIL
     face = incline(travel[plane.bin_of(tip[:, 0])]) > LOOSE_SLOPE
-    return out_of_soil & face & (volumes > holding(arm, pose.bucket_angle, capacity) + POUR_MIN)
+    risky = pour_excess(arm, plane, path, tip, volumes, capacity, FACE_IN_SOIL) > POUR_RISK
+    return face & (risky | (pour_excess(arm, plane, path, tip, volumes, capacity) > POUR_MIN))
 
 
 #: Soil above the "done" line (target + done tolerance) a pass must take to be worth a cycle [m^3].
@@ -192,6 +209,10 @@ def _progress(plane: ExcavationPlane, config: PlannerConfig, envelope: FloatArra
 
 #: How far nearer than where a pass would pour the next one is entered [m].
 POUR_CLEARANCE = 0.2
+#: How far back along a pass [knots] its curl-out is tried from: first at its end, then earlier, where the
+#: edge is still in the soil as the bucket turns (a bucket curled out of the soil past its spill angle
+#: pours; at a crest the soil runs down the face).
+CURL_BACK_OFF = (0, 10, 25, 40)
 #: Passes tried after the first, each entered nearer than where the one before would pour.
 MAX_NEARER_PASSES = 2
 
@@ -292,11 +313,19 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
         while j > n_ramp + 2 and abs(heading[j - 1] - heading[j - 2]) > 1e-4:
             j -= 1
         end = min(end, j)
+    # elsewhere (a floor, the ground beyond the share), the pass ends where the bucket would leave the soil
+    # holding more than it keeps: the curl-out starts there, the edge still in the soil
+    leaves = np.flatnonzero(pour_excess(arm, plane, path, tip, volumes, capacity)[n_ramp:] > POUR_MIN)
+    if leaves.size:
+        end = min(end, max(int(leaves[0]) + n_ramp, n_ramp + 2))
     # curl out from the end of the pass (constructed; the DFS if that fails), backing off along the pass
+    # until the curl keeps what the bucket holds (the least pouring one if none does)
     reason = ""
-    for back in (0, 10, 25):
+    spilling: tuple[float, ProfileAttempt] | None = None
+    for back in CURL_BACK_OFF:
         k = max(end - back, n_ramp + 2)
         end_tip = tip[k - 1]
+        profile = None
         out = curl_out(arm, plane, config, path[k - 1], float(line_travel[plane.bin_of(end_tip[0])]))
         if out is not None:
             q = np.concatenate([path[:k], out])
@@ -305,24 +334,38 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
             env = path_envelope(plane, tips)
             volume = float(removed_area(plane.current, env, plane.dr) * arm.width)
             if volume <= v_hi:
-                if _progress(plane, config, env, arm.width) < MIN_PROGRESS:
-                    return ProfileAttempt(None, UNREACHABLE_REST), poured_at
-                return ProfileAttempt(DiggingProfile(ProfileKind.TIP_GRADING, q, tips, volume, env, 0, True,
-                                                     float(volumes[k - 1]), grading=slice(n_ramp, k),
-                                                     cutting_angle=float(alpha)), "ok"), None
-        goal = CutGoal(aim=float(volumes[k - 1]), v_lo=0.0, v_hi=v_hi, r_end=0.0, r_curl=0.0, floor_margin=0.0,
-                       drag_bins=np.array([0]), excess=np.zeros(1), volume_guided=False)
-        result = search.run(path[k - 1], goal, envelope=envelopes[k - 1], volume=float(volumes[k - 1]), curl=True,
-                            budget=max(3 * config.dfs_budget, 50))
-        if result.q is not None:
-            if _progress(plane, config, result.envelope, arm.width) < MIN_PROGRESS:
-                return ProfileAttempt(None, UNREACHABLE_REST), poured_at
+                profile = DiggingProfile(ProfileKind.TIP_GRADING, q, tips, volume, env, 0, True,
+                                         float(volumes[k - 1]), grading=slice(n_ramp, k), cutting_angle=float(alpha))
+        if profile is None:
+            goal = CutGoal(aim=float(volumes[k - 1]), v_lo=0.0, v_hi=v_hi, r_end=0.0, r_curl=0.0, floor_margin=0.0,
+                           drag_bins=np.array([0]), excess=np.zeros(1), volume_guided=False)
+            result = search.run(path[k - 1], goal, envelope=envelopes[k - 1], volume=float(volumes[k - 1]),
+                                curl=True, budget=max(3 * config.dfs_budget, 50))
+            if result.q is None:
+                reason = result.reason
+                continue
             q = np.concatenate([path[:k - 1], result.q])
             q[:, 0] = swing
-            tips = np.concatenate([tip[:k - 1], result.tip])
-            return ProfileAttempt(DiggingProfile(ProfileKind.TIP_GRADING, q, tips, result.volume, result.envelope,
-                                                 result.expansions, True, float(volumes[k - 1]),
-                                                 grading=slice(n_ramp, k), cutting_angle=float(alpha)), "ok"), None
-        reason = result.reason
+            profile = DiggingProfile(ProfileKind.TIP_GRADING, q, np.concatenate([tip[:k - 1], result.tip]),
+                                     result.volume, result.envelope, result.expansions, True,
+                                     float(volumes[k - 1]), grading=slice(n_ramp, k), cutting_angle=float(alpha))
+        if _progress(plane, config, profile.envelope, arm.width) < MIN_PROGRESS:
+            return ProfileAttempt(None, UNREACHABLE_REST), poured_at
+        attempt = ProfileAttempt(profile, "ok")
+        spill = _curl_spill(arm, plane, profile, k - 1, capacity)
+        if spill <= POUR_MIN:
+            return attempt, None
+        if spilling is None or spill < spilling[0]:
+            spilling = (spill, attempt)
+    if spilling is not None:
+        return spilling[1], None
     return ProfileAttempt(None, f"no curl-out after the grading pass: {reason}"), None
+
+
+def _curl_spill(arm: ArmModel, plane: ExcavationPlane, profile: DiggingProfile, k: int, capacity: float) -> float:
+    """The most the bucket would pour out of the soil from knot ``k`` (where the curl-out starts) on [m^3]."""
+    envelopes = path_envelope(plane, profile.tip, cumulative=True)
+    held = removed_area(plane.current, envelopes, plane.dr) * arm.width
+    excess = pour_excess(arm, plane, profile.q[k:], profile.tip[k:], held[k:], capacity)
+    return float(excess.max(initial=0.0))
 
