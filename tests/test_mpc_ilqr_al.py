@@ -15,6 +15,7 @@ from importlib.metadata import entry_points
 import numpy as np
 import pydantic
 import pytest
+from scipy.optimize import lsq_linear
 from mpc_sim_loop import mpc_on_sim
 
 from earthcut.backends.sim import scenarios as sim_scenarios
@@ -26,7 +27,7 @@ from earthcut.model.trajectory import Trajectory
 from earthcut.plugins.mpc import scenarios
 from earthcut.plugins.mpc.base import MpcPlugin
 from earthcut.plugins.mpc.ilqr import solver as ilqr_solver
-from earthcut.plugins.mpc.ilqr.backward import BoxDdp
+from earthcut.plugins.mpc.ilqr.backward import BoxDdp, box_qp
 from earthcut.plugins.mpc.ilqr.inputs import ValveInputs
 from earthcut.plugins.mpc.ilqr.kkt import BandedKkt
 from earthcut.plugins.mpc.ilqr.terms import INPUT_ROWS, STROKE_ROWS, Terms
@@ -91,6 +92,59 @@ def test_backward_pass_step_is_the_banded_kkt_solution(machine):
     target = np.where(policy.clamped, policy.gains[:, :, 8], 0.0)
     du = BandedKkt(n).solve(quad, problem.lead, trail, inputs.gain, inputs.scale, policy.clamped, target)
     assert np.abs(inputs.control_step(du) - steps).max() < 1e-8 * max(1.0, np.abs(steps).max())
+
+
+def test_box_qp_is_the_bounded_least_squares_solution():
+    """The backward pass's exact step QP ``min 1/2 d'Q d + q'd, lo <= d <= hi`` (all faces of the box at
+    once) against scipy's bounded-variable least squares on the same problem, ``||L' d + L^-1 q||``."""
+    rng = np.random.default_rng(7)
+    active = 0
+    for _ in range(300):
+        a = rng.normal(size=(4, 4))
+        quu = a @ a.T + 0.05 * np.eye(4)
+        q = rng.normal(scale=3.0, size=4)
+        w = rng.uniform(-1.0, 1.0, size=4)
+        lo, hi = -1.0 - w, 1.0 - w
+        d, held = box_qp(quu, q, lo, hi)
+        chol = np.linalg.cholesky(quu)
+        ref = lsq_linear(chol.T, -np.linalg.solve(chol, q), bounds=(lo, hi), method="bvls", tol=1e-14).x
+        assert np.abs(d - ref).max() < 1e-8
+        assert np.all(d >= lo) and np.all(d <= hi)
+        on_bound = (np.abs(d - lo) < 1e-9) | (np.abs(d - hi) < 1e-9)
+        assert np.array_equal(held, on_bound)
+        active += held.any()
+    assert active > 200  # most of them with a bound active
+
+
+def test_forward_pass_is_the_clipped_rollout(machine):
+    """The forward pass (one product a step, the clipping test on floats) rolls the policy out as a plain
+    step-by-step rollout with the controls clipped to the box does, for every step length."""
+    plugin = IlqrAlMpc(machine)
+    reference, load = scenarios.dig_cycle(1), scenarios.digging_load(1)
+    assert plugin.step(0.3, reference.q[0], load(0.3), reference, 0.3, q_rate=np.array([0.1, 0.05, -0.05, 0.1])).ok
+    problem = plugin.last_problem
+    n = problem.steps
+    terms = Terms(problem, plugin.builder.outputs, machine.length_min, machine.length_max)
+    inputs = ValveInputs(problem)
+    ddp = BoxDdp(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
+    lam = (np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS)))
+    mu = (np.full((n, INPUT_ROWS), 1e5), np.full((n, STROKE_ROWS), 1e5))
+    x = plugin.solver._point(terms, inputs, problem, ilqr_solver.cold_controls(problem, inputs), lam, mu)
+    alphas = ilqr_solver.STEPS
+    for damping in (0.0, 10.0):
+        policy = ddp.backward(terms.quadratic(x, lam, mu), x.w, damping)
+        ws = ddp.forward(policy, x.w, alphas)
+        clipped = 0
+        for a, alpha in enumerate(alphas):
+            y = np.zeros(9)
+            y[8] = alpha
+            for k in range(n):
+                free = x.w[k] + policy.gains[k] @ y
+                wk = np.clip(free, -1.0, 1.0)
+                clipped += np.any(wk != free)
+                assert np.abs(ws[a, k] - wk).max() < 1e-10
+                y = y @ ddp.step_a[k] + (wk - x.w[k]) @ ddp.step_b[k]
+        assert clipped > 0  # the clipping is exercised
 
 
 @pytest.mark.parametrize("cost_space", ["tip", "configuration"])
