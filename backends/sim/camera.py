@@ -13,6 +13,14 @@ For each camera of the rectified pair:
    coordinates, times the shading, plus sensor noise. Rays that meet one of the
    machine's body boxes before the ground show the machine (flat grey).
 
+A checkerboard (:mod:`.board`) can be placed in view for calibration; it is drawn at full
+resolution over what the rays show. By default the pair is rectified and ideal (the machine
+file's intrinsics, the right camera ``baseline`` along x); given a :class:`StereoRig` the
+renderer is a *raw* camera instead: each image through its own lens (true intrinsics and
+radial-tangential distortion) and the right camera where the rig puts it, so a calibration
+has something to estimate. The textures' coordinates are interpolated between rays exactly
+as before: distortion bends the rays smoothly over 4 px.
+
 Only the patch the camera sees is ever touched. A 1280 x 720 pair takes ~60 ms
 (PyBullet's TinyRenderer: 290-450 ms per image on a 5 cm field, and its texture
 cannot follow the soil); see docs/sim.md.
@@ -24,12 +32,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from earthcut.model.bodies import BoxSet
+from earthcut.model.calibration.lens import Lens, StereoRig, pinhole
 from earthcut.model.frames import Transform
 from earthcut.model.lazy import lazy_module
 from earthcut.model.machine_file import StereoCamera
 from earthcut.model.messages import CameraIntrinsics
 
 from . import texture
+from .board import PlacedBoard, draw_board
 from .config import CameraSettings
 from .lidar import _slabs
 from .terrain import Terrain
@@ -46,9 +56,9 @@ MACHINE_GREY = 70.0
 
 
 class StereoRenderer:
-    """Renders rectified pairs for one camera model."""
+    """Renders rectified pairs for one camera model (or raw pairs through a :class:`StereoRig`)."""
 
-    def __init__(self, spec: StereoCamera, settings: CameraSettings | None = None):
+    def __init__(self, spec: StereoCamera, settings: CameraSettings | None = None, rig: StereoRig | None = None):
         settings = settings or CameraSettings()
         self.settings = settings
         self.width = settings.width or spec.width
@@ -70,8 +80,24 @@ class StereoRenderer:
         k = self.intrinsics
         self.coarse_shape = u.shape
         self.coarse_dirs = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
+        self.rig = rig
+        self._coarse_raw: dict[str, FloatArray] = {}
+        if rig is not None:
+            for side, lens in (("left", rig.left), ("right", rig.right)):
+                if (lens.width, lens.height) != (self.width, self.height):
+                    raise ValueError(f"the rig's {side} lens is {lens.width} x {lens.height}, the camera renders "
+                                     f"{self.width} x {self.height}")
+                self._coarse_raw[side] = lens.rays(u, v).reshape(-1, 3)
+
+    def lens(self, side: str = "left") -> Lens:
+        """The lens an image of ``side`` is rendered through: the rig's, or the ideal nominal one."""
+        if self.rig is not None:
+            return self.rig.left if side == "left" else self.rig.right
+        return pinhole(self.width, self.height, self.focal)
 
     def right_pose(self, left: Transform) -> Transform:
+        if self.rig is not None:
+            return self.rig.right_pose(left)
         return left @ Transform(np.eye(3), np.array([self.baseline, 0.0, 0.0]))
 
     def _intersect(self, terrain: Terrain, origin: FloatArray, dirs: FloatArray,
@@ -128,13 +154,15 @@ class StereoRenderer:
         full = cv2.resize(source, size, interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR)
         return full[:self.height, :self.width]
 
-    def _visible_boxes(self, boxes: BoxSet, pose: Transform) -> list[int]:
-        """Boxes whose bounding sphere reaches into the view frustum."""
+    def _visible_boxes(self, boxes: BoxSet, pose: Transform, coarse: FloatArray | None = None) -> list[int]:
+        """Boxes whose bounding sphere reaches into the view frustum (of the ``coarse`` rays if given)."""
         k = self.intrinsics
         local = (boxes.centres - pose.translation) @ np.asarray(pose.rotation)  # optical frame
         radius = np.linalg.norm(boxes.half_extents, axis=1)
         half_w = max(k.cx, k.width - 1 - k.cx) / k.fx
         half_h = max(k.cy, k.height - 1 - k.cy) / k.fy
+        if coarse is not None:  # a raw lens: the frustum its rays span (a margin for the outermost pixels)
+            half_w, half_h = (1.02 * float(np.abs(coarse[:, i]).max()) for i in (0, 1))
         keep = []
         for b in range(len(boxes.names)):
             x, y, z = local[b]
@@ -147,10 +175,13 @@ class StereoRenderer:
         return keep
 
     def render_one(self, terrain: Terrain, pose: Transform, rng: np.random.Generator, boxes: BoxSet | None = None,
-                   noise_scale: float = 1.0) -> NDArray[np.uint8]:
-        """One grey image seen from ``pose`` (optical frame -> site)."""
+                   noise_scale: float = 1.0, board: PlacedBoard | None = None, side: str = "left"
+                   ) -> NDArray[np.uint8]:
+        """One grey image seen from ``pose`` (optical frame -> site), with ``board`` in the scene if given;
+        ``side`` picks the rig's lens (raw mode; both sides share the ideal one otherwise)."""
         origin = np.asarray(pose.translation, dtype=float)
-        dirs = self.coarse_dirs @ np.asarray(pose.rotation).T
+        coarse = self._coarse_raw.get(side)
+        dirs = (self.coarse_dirs if coarse is None else coarse) @ np.asarray(pose.rotation).T
         depth, valid = self._intersect(terrain, origin, dirs, np.asarray(pose.rotation)[:, 2])
         d = np.where(valid, depth, 0.0)
         px, py, pz = (origin[i] + d * dirs[:, i] for i in range(3))
@@ -158,12 +189,16 @@ class StereoRenderer:
         lambert = (-gx * SUN[0] - gy * SUN[1] + SUN[2]) / np.sqrt(1 + gx * gx + gy * gy)
         shade = AMBIENT + (1.0 - AMBIENT) * np.clip(lambert, 0.0, 1.0)
         machine = np.zeros(dirs.shape[0], dtype=bool)
+        machine_depth = np.full(dirs.shape[0], np.inf) if board is not None else None
         if boxes is not None:
             nearest = np.where(valid, depth, np.inf)
-            for b in self._visible_boxes(boxes, pose):
+            for b in self._visible_boxes(boxes, pose, coarse):
                 axes = boxes.rotations[b]
                 t_near, t_far = _slabs(dirs @ axes, (origin - boxes.centres[b]) @ axes, boxes.half_extents[b])
-                machine |= (t_far >= t_near) & (t_near > 0.0) & (t_near < nearest)
+                seen = (t_far >= t_near) & (t_near > 0.0) & (t_near < nearest)
+                machine |= seen
+                if machine_depth is not None:
+                    machine_depth = np.where(seen, np.minimum(machine_depth, t_near), machine_depth)
         # texture coordinates are affine in the surface point: interpolate them, not the point
         coords = texture.texture_coordinates(px, py, pz, self.settings.texel)
         full = [texture.wrap(self._upsample(c - texture.tile_offset(c[valid]))) for c in coords]
@@ -175,6 +210,8 @@ class StereoRenderer:
             image[hole_m] = MACHINE_GREY
             hole &= ~hole_m
         image[hole] = 0.0
+        if board is not None:
+            self._draw_board(image, board, pose, side, np.where(valid, depth, np.inf), machine_depth)
         sigma = self.settings.pixel_noise * noise_scale
         if sigma > 0.0:
             noise = np.empty(image.shape, np.float32)
@@ -183,11 +220,21 @@ class StereoRenderer:
             image += noise
         return np.clip(image + 0.5, 0, 255).astype(np.uint8)
 
+    def _draw_board(self, image: NDArray[np.float32], board: PlacedBoard, pose: Transform, side: str,
+                    ground_depth: FloatArray, machine_depth: FloatArray | None) -> None:
+        """The board over the image where it is nearer than the ground and the machine (depths per coarse ray)."""
+        big = np.float32(1e9)  # "nothing there", finite so that it interpolates
+        ground = self._upsample(np.minimum(ground_depth, big))
+        if machine_depth is not None and np.isfinite(machine_depth).any():
+            ground = np.minimum(ground, self._upsample(np.minimum(machine_depth, big), nearest=True))
+        draw_board(image, ground.astype(np.float32), board, self.lens(side), pose)
+
     def render(self, terrain: Terrain, left: Transform, rng: np.random.Generator, boxes: BoxSet | None = None,
-               noise_scale: float = 1.0) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-        """The rectified pair (left, right) for the left camera's pose."""
-        return (self.render_one(terrain, left, rng, boxes, noise_scale),
-                self.render_one(terrain, self.right_pose(left), rng, boxes, noise_scale))
+               noise_scale: float = 1.0, board: PlacedBoard | None = None
+               ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+        """The pair (left, right) for the left camera's pose: rectified, or raw through the rig."""
+        return (self.render_one(terrain, left, rng, boxes, noise_scale, board, "left"),
+                self.render_one(terrain, self.right_pose(left), rng, boxes, noise_scale, board, "right"))
 
 
 def triangulate(intrinsics: CameraIntrinsics, baseline: float, u: FloatArray, v: FloatArray,

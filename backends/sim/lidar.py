@@ -23,6 +23,10 @@ frame; the spin axis is the sensor's z). It is made in four vectorised passes:
 4. **Dust and dirt.** Rays through the dust cloud around a digging bucket, and through
    the stream of soil falling from a dumping bucket, return from inside it with a set
    probability. Then range noise, range limits, and points in the sensor frame.
+
+A calibration checkerboard (``board``, :class:`~earthcut.backends.sim.board.PlacedBoard`) is
+a thin plane within its outline; the nearest of board, ground and boxes wins, and its points
+get the same range noise. Without it nothing changes.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from earthcut.model.bodies import BoxSet
 from earthcut.model.frames import Transform
 from earthcut.model.machine_file import Lidar
 
+from .board import PlacedBoard, ray_ranges
 from .config import LidarSettings
 from .terrain import Terrain
 
@@ -421,8 +426,10 @@ class LidarSensor:
 
     def scan(self, terrain: Terrain, blocks: TerrainBlocks, pose: Transform, boxes: BoxSet | None,
              rng: np.random.Generator, noise_scale: float = 1.0,
-             scatterers: tuple[Scatterer, ...] = (), rigid_boxes: tuple[int, ...] = ()) -> FloatArray:
-        """One revolution from ``pose`` (sensor -> site): points (N, 3) in the sensor frame."""
+             scatterers: tuple[Scatterer, ...] = (), rigid_boxes: tuple[int, ...] = (),
+             board: PlacedBoard | None = None) -> FloatArray:
+        """One revolution from ``pose`` (sensor -> site): points (N, 3) in the sensor frame (``board``: a
+        checkerboard held in view, a thin plane)."""
         blocks.update()
         origin = np.asarray(pose.translation, dtype=float)
         rotation = np.asarray(pose.rotation, dtype=float)
@@ -435,6 +442,8 @@ class LidarSensor:
         ranges = self._intersect(terrain, vid, origin, rotation, skip=occluded)
         if boxes is not None:
             self._box_hits(ranges, boxes, origin, rotation, rigid_boxes)
+        if board is not None:
+            np.minimum(ranges, ray_ranges(board, pose, self._flat_dirs), out=ranges)
         for scatterer in scatterers:
             self._scatter(ranges, scatterer, origin, rotation, rng)
         sigma = self.range_noise * noise_scale

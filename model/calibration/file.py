@@ -1,0 +1,98 @@
+"""The calibration file: what was estimated, from which data, when, and how well it fits (YAML).
+
+One mapping: ``kind``, ``date``, ``source`` (where the images came from), ``board``,
+``residuals`` (RMS reprojection errors, per view too, and the views left out) and
+``stereo_camera`` (each lens's intrinsics and distortion, and the right camera's pose in the
+left one's optical frame both as OpenCV's right-from-left ``R, T`` and as ``xyz``/``rpy``).
+A LiDAR-to-camera calibration adds ``lidar_camera``: per LiDAR its pose in the left optical frame
+(``camera_from_lidar`` as ``R, t`` and as ``xyz``/``rpy``) and its residuals (:func:`lidar_camera_section`).
+A simulated calibration adds ``comparison``: its errors against the simulator's truth.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from earthcut.model.frames import matrix_rpy
+
+from .lens import Lens
+from .lidar_camera import LidarCameraCalibration
+from .stereo import StereoCalibration
+
+KIND = "earthcut.calibration.stereo"
+VERSION = 1
+
+
+def _lens(lens: Lens) -> dict[str, Any]:
+    return {"width": lens.width, "height": lens.height, "fx": round(lens.fx, 4), "fy": round(lens.fy, 4),
+            "cx": round(lens.cx, 4), "cy": round(lens.cy, 4),
+            "distortion": [float(f"{d:.6g}") for d in lens.distortion]}
+
+
+def calibration_document(result: StereoCalibration, source: dict[str, Any],
+                         comparison: dict[str, float] | None = None, date: datetime | None = None) -> dict[str, Any]:
+    """The file's contents as plain data."""
+    rig = result.rig
+    right_in_left = rig.right_from_left.inverse()
+    board = result.board
+    doc: dict[str, Any] = {
+        "kind": KIND, "version": VERSION,
+        "date": (date or datetime.now(timezone.utc)).isoformat(timespec="seconds"),
+        "source": source,
+        "board": {"rows": board.rows, "cols": board.cols, "square_m": board.square, "border_m": board.border},
+        "residuals": {
+            "stereo_rms_px": round(result.rms_px, 4), "left_rms_px": round(result.left_rms_px, 4),
+            "right_rms_px": round(result.right_rms_px, 4),
+            "views_used": [i + 1 for i in result.used_views],
+            "per_view_rms_px": [[round(a, 4), round(b, 4)] for a, b in result.view_rms_px],
+            "views_skipped": list(result.skipped),
+            "orientation_spread_deg": [round(s, 2) for s in result.spread_deg]},
+        "stereo_camera": {
+            "left": _lens(rig.left), "right": _lens(rig.right),
+            "right_from_left": {"R": np.round(np.asarray(rig.right_from_left.rotation), 9).tolist(),
+                                "T": np.round(np.asarray(rig.right_from_left.translation), 7).tolist()},
+            "right_in_left": {"xyz": np.round(np.asarray(right_in_left.translation), 6).tolist(),
+                              "rpy": [round(math.degrees(a), 5) for a in matrix_rpy(right_in_left.rotation)]}},
+    }
+    if comparison is not None:
+        doc["comparison"] = {k: float(f"{v:.6g}") for k, v in comparison.items()}
+    return doc
+
+
+def lidar_camera_section(results: list[LidarCameraCalibration]) -> dict[str, Any]:
+    """Each LiDAR's pose in the left camera's optical frame and how well its board points fit, as plain data."""
+    out: dict[str, Any] = {}
+    for r in results:
+        pose = r.camera_from_lidar
+        out[r.sensor] = {
+            "camera_from_lidar": {"R": np.round(np.asarray(pose.rotation), 9).tolist(),
+                                  "t": np.round(np.asarray(pose.translation), 6).tolist()},
+            "xyz": np.round(np.asarray(pose.translation), 5).tolist(),
+            "rpy": [round(math.degrees(a), 4) for a in matrix_rpy(pose.rotation)],
+            "residuals": {"rms_mm": round(r.rms_mm, 2), "views_used": [i + 1 for i in r.used_views],
+                          "per_view_rms_mm": [round(v, 2) for v in r.view_rms_mm],
+                          "per_view_offset_mm": [round(v, 2) for v in r.view_offset_mm],
+                          "per_view_points": list(r.view_points), "views_skipped": list(r.skipped),
+                          "normal_spread": round(r.normal_spread, 4),
+                          "sigma_translation_mm": round(r.sigma_translation_mm, 3),
+                          "sigma_rotation_deg": round(r.sigma_rotation_deg, 4)}}
+    return out
+
+
+def write_calibration(path: str | Path, document: dict[str, Any]) -> Path:
+    """Write the document as YAML (the parent folder is made if needed)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = ("# earthcut calibration: stereo (camera-to-camera, Zhang's method)"
+              + (" and LiDAR-to-camera" if "lidar_camera" in document else "") + "; see docs/calibration.md\n")
+    path.write_text(header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=110))
+    return path
+
+
+__all__ = ["KIND", "calibration_document", "lidar_camera_section", "write_calibration"]
