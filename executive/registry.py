@@ -5,6 +5,13 @@ installing itself. Members are loaded lazily â€” listing them imports nothing â€
 member whose module fails to import is reported plainly ("... is installed but failed
 to load: ..."), never as a traceback. Tests (and embedding programs) add members in
 code with :meth:`Registry.add`, or swap the whole registry with :func:`using`.
+
+A plugin or backend may also name its pydantic ``Config`` model in the family's config
+group (``earthcut.mpc.config``: ``osqp = "earthcut.plugins.mpc.config:OsqpMpcConfig"``,
+see :data:`CONFIG_GROUPS`), in a module that imports none of the member's solvers:
+checking a mission (``earthcut validate``, ``tree``, ``schema``) then loads the configs
+only (:meth:`Entry.config_model`), and the member itself when something uses it. A member
+without one has its config read off the loaded class (``cls.Config``), as before.
 """
 
 from __future__ import annotations
@@ -28,6 +35,9 @@ GROUPS: dict[str, str] = {
     "behaviours": "earthcut.behaviours",
 }
 PLUGIN_FAMILIES = ("mapping", "planning", "mpc", "inspection")
+#: family -> entry-point group naming a member's Config model (member name -> "module:Class"), for the families
+#: whose members have one; the class must be the member's ``Config`` (tests/test_executive_registry.py checks)
+CONFIG_GROUPS: dict[str, str] = {family: f"{GROUPS[family]}.config" for family in (*PLUGIN_FAMILIES, "backends")}
 
 _LABELS = {"backends": "backend", "behaviours": "behaviour"}
 
@@ -95,6 +105,10 @@ class Entry:
     loader: Callable[[], Any] = field(repr=False)
     _object: Any = field(default=_UNLOADED, repr=False)
     error: str | None = None
+    #: loads the member's Config model alone (its config entry point); None: read it off the loaded member
+    config_loader: Callable[[], Any] | None = field(default=None, repr=False)
+    config_source: str | None = None  # "module:attribute" of the config entry point
+    _config: Any = field(default=_UNLOADED, repr=False)
 
     def load(self) -> Any:
         """The member (class or object); :class:`LoadFailed` if importing it fails."""
@@ -107,6 +121,28 @@ class Entry:
         if self.error is not None:
             raise LoadFailed(self.family, self.name, self.error)
         return self._object
+
+    @property
+    def loaded(self) -> bool:
+        """Whether the member itself has been imported (or tried)."""
+        return self._object is not _UNLOADED or self.error is not None
+
+    def config_model(self) -> Any:
+        """The member's ``Config`` (None if it has none), importing only its config module where it names one.
+
+        :class:`LoadFailed` if the config module, or (without one) the member, fails to import.
+        """
+        if self._config is _UNLOADED:
+            if self.config_loader is None:
+                self._config = getattr(self.load(), "Config", None)
+            else:
+                try:
+                    with _stdout_to_stderr():
+                        self._config = self.config_loader()
+                except Exception as exc:  # noqa: BLE001 - reported like a member that fails to import
+                    raise LoadFailed(self.family, self.name, f"its config {self.config_source}: "
+                                                             f"{type(exc).__name__}: {exc}") from None
+        return self._config
 
     def try_load(self) -> Any | None:
         try:
@@ -132,6 +168,15 @@ class Registry:
                 dist = getattr(point, "dist", None)
                 self._entries[family][point.name] = Entry(
                     family, point.name, point.value, dist.name if dist else None, point.load)
+        for family, group in CONFIG_GROUPS.items():
+            for point in installed.select(group=group):
+                entry = self._entries[family].get(point.name)
+                if entry is None or entry.config_loader is not None:
+                    continue  # a config without its member names nothing; the first installed wins
+                dist = getattr(point, "dist", None)
+                if entry.distribution is not None and dist is not None and dist.name != entry.distribution:
+                    continue  # only the member's own distribution says where its config is
+                entry.config_loader, entry.config_source = point.load, point.value
 
     def add(self, family: str, name: str, obj: Any = None, *, loader: Callable[[], Any] | None = None,
             source: str = "added in code") -> Entry:
@@ -163,6 +208,10 @@ class Registry:
     def load(self, family: str, name: str) -> Any:
         """The member ``name`` of ``family``; :class:`UnknownEntry` or :class:`LoadFailed` if not to be had."""
         return self.entry(family, name).load()
+
+    def config_model(self, family: str, name: str) -> Any:
+        """The ``Config`` model of member ``name`` (see :meth:`Entry.config_model`), without its solvers if it can."""
+        return self.entry(family, name).config_model()
 
 
 _default: Registry | None = None

@@ -27,7 +27,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from .registry import PLUGIN_FAMILIES, Registry
+from .registry import PLUGIN_FAMILIES, LoadFailed, Registry
 
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 TREE_NODE = "TreeNode"
@@ -97,6 +97,19 @@ class _Closer:
             found[entry.name] = obj
         return found
 
+    def configs(self, family: str) -> dict[str, Any]:
+        """name -> the member's Config model, loaded without the member where it names its config module (None
+        where it fails to load: it gets an open config, and a warning)."""
+        found = {}
+        for entry in self.registry.entries(family):
+            try:
+                found[entry.name] = entry.config_model()
+            except LoadFailed as exc:
+                print(f"earthcut schema: warning: {entry.family} {entry.name!r} failed to load ({exc.reason}); "
+                      f"its config is left open", file=sys.stderr)
+                found[entry.name] = None
+        return found
+
     def add(self, model: type[BaseModel] | None, name: str) -> dict[str, Any]:
         """``model``'s schema as ``$defs[name]`` (its own ``$defs`` under its qualified name); a ``$ref`` to it."""
         if not (isinstance(model, type) and issubclass(model, BaseModel)):
@@ -119,8 +132,8 @@ class _Closer:
     # ------------------------------------------------------------------ plugins
 
     def plugin_slot(self, family: str) -> None:
-        members = self.members(family)
-        names = sorted(members)
+        configs = self.configs(family)
+        names = sorted(configs)
         choice = f"PluginChoice.{family}"
         self.defs[choice] = {
             "additionalProperties": False,
@@ -130,7 +143,7 @@ class _Closer:
             "title": f"PluginChoice ({family})",
             "type": "object",
             "allOf": [{"if": {"properties": {"name": {"const": n}}, "required": ["name"]},
-                       "then": {"properties": {"config": self.model(getattr(members[n], "Config", None))}}}
+                       "then": {"properties": {"config": self.model(configs[n])}}}
                       for n in names],
         }
         slot = self.defs["Plugins"]["properties"][family]
@@ -146,12 +159,12 @@ class _Closer:
     # ------------------------------------------------------------------ backend
 
     def backend(self) -> None:
-        members = self.members("backends")
-        names = sorted(members)
+        configs = self.configs("backends")
+        names = sorted(configs)
         branches = []
         for name in names:
             definition = f"BackendChoice.{name}"
-            self.add(getattr(members[name], "Config", None), definition)
+            self.add(configs[name], definition)
             body = self.defs[definition]
             body["properties"] = {"kind": {"const": name}, **body.get("properties", {})}
             body["required"] = ["kind", *body.get("required", [])]

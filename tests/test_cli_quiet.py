@@ -19,6 +19,16 @@ BANNER = "pybullet build time"
 
 #: what a plugin needs only when it works (the simulator is tested apart: it must never be there)
 PLUGIN_HEAVY = ("cv2", "osqp", "cvxpy", "kiss_icp", "scipy.optimize")
+#: libraries (top-level packages) that a check of a mission never needs: the plugins' solvers, scipy at all,
+#: plotting, the run log and the CAN bus
+NOT_FOR_A_CHECK = ("pybullet", "cv2", "osqp", "cvxpy", "kiss_icp", "scipy", "matplotlib", "mcap", "can",
+                   "cantools", "ray")
+#: the plugins' and backends' implementation modules (their configs are in light modules of their own)
+IMPLEMENTATIONS = ("earthcut.plugins.mpc.osqp_mpc", "earthcut.plugins.mpc.cvxpy_mpc", "earthcut.plugins.mpc.ilqr_al",
+                   "earthcut.plugins.mpc.baseline", "earthcut.plugins.inspection.mvs_two_step",
+                   "earthcut.plugins.inspection.single_view", "earthcut.plugins.inspection.lidar_only",
+                   "earthcut.plugins.mapping.kalman_grid", "earthcut.backends.sim.backend",
+                   "earthcut.backends.sim.world", "earthcut.backends.can.backend")
 
 _MODULES_AFTER = """
 import json, sys
@@ -54,11 +64,25 @@ def test_commands_that_do_not_simulate_import_no_simulator_and_print_no_banner(v
 
 @pytest.mark.parametrize("command", ["validate", "tree"])
 def test_commands_that_do_not_simulate_import_no_plugin_solver(validate_and_tree, command):
-    """The plugins' modules load for their Config models; their solvers and renderers come in on first use
-    (model/lazy.py), so a check of a file loads neither OpenCV, OSQP, KISS-ICP nor matplotlib."""
+    """A check of a file loads the plugins' Config models from their light modules, and the modules that do load
+    (the planner) name their solvers and renderers lazily (model/lazy.py): neither OpenCV, OSQP, KISS-ICP nor
+    matplotlib comes in."""
     _, modules, _, _ = validate_and_tree[command]
     assert not [m for m in PLUGIN_HEAVY if m in modules]
     assert not [m for m in modules if m == "matplotlib" or m.startswith("matplotlib.")]
+
+
+@pytest.mark.parametrize("command", ["validate", "tree"])
+def test_commands_that_do_not_simulate_load_the_plugins_configs_only(validate_and_tree, command):
+    """The registry loads each chosen plugin's and backend's Config from its light module (the entry points in
+    earthcut.<family>.config), so neither scipy nor any solver, renderer or bus library comes in; the planner is
+    the one plugin loaded (it answers what each base location can finish)."""
+    rc, modules, _, err = validate_and_tree[command]
+    assert rc == 0, err
+    assert not sorted(m for m in modules if m.split(".")[0] in NOT_FOR_A_CHECK)
+    assert not sorted(m for m in IMPLEMENTATIONS if m in modules)
+    assert {"earthcut.plugins.mpc.config", "earthcut.plugins.inspection.config",
+            "earthcut.backends.sim.config"} <= modules
 
 
 def test_no_command_prints_the_pybullet_banner_not_even_one_that_simulates():

@@ -10,7 +10,8 @@ import pytest
 from executive_fakes import FakeMapper
 
 from earthcut.behaviours.leaf import Leaf, Unbuilt
-from earthcut.executive.registry import GROUPS, LoadFailed, Registry, UnknownEntry, default_registry, using
+from earthcut.executive.registry import (CONFIG_GROUPS, GROUPS, LoadFailed, Registry, UnknownEntry, default_registry,
+                                        using)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -28,10 +29,48 @@ def test_every_family_is_an_entry_point_group():
 def test_the_installed_entry_points_match_pyproject():
     """Guards against a stale install (after editing pyproject, reinstall: pip install -e . --no-deps)."""
     registry = Registry()
+    assert set(declared_entry_points()) <= set(GROUPS.values()) | set(CONFIG_GROUPS.values())
     for group, members in declared_entry_points().items():
+        if group in CONFIG_GROUPS.values():
+            family = next(f for f, g in CONFIG_GROUPS.items() if g == group)
+            for name, target in members.items():
+                assert registry.entry(family, name).config_source == target
+            continue
         family = next(f for f, g in GROUPS.items() if g == group)
         for name, target in members.items():
             assert registry.entry(family, name).source == target
+
+
+def test_every_plugin_and_backend_names_its_config_in_a_light_module():
+    """Checking a mission loads the configs alone (earthcut validate imports no solver): each member's config
+    entry point is the class's own Config, and naming it imports nothing of the member."""
+    registry = Registry()
+    for family in CONFIG_GROUPS:
+        for entry in registry.entries(family):
+            assert entry.config_loader is not None, f"{family} {entry.name!r}: no {CONFIG_GROUPS[family]} entry"
+            model = entry.config_model()
+            assert not entry.loaded, f"{family} {entry.name!r}: its config loaded the member"
+            cls = entry.try_load()
+            if cls is not None:  # a member that cannot load here (a missing optional library) is not compared
+                assert cls.Config is model, f"{family} {entry.name!r}: {entry.config_source} is not its Config"
+
+
+def test_a_config_is_read_off_the_class_where_no_config_entry_point_names_it():
+    registry = Registry(entry_points=False)
+    registry.add("mapping", "lazy", FakeMapper)
+    assert registry.config_model("mapping", "lazy") is FakeMapper.Config
+    registry.add("mapping", "bare", object())
+    assert registry.config_model("mapping", "bare") is None
+
+
+def test_a_config_module_that_fails_to_import_is_reported_plainly():
+    registry = Registry(entry_points=False)
+    entry = registry.add("mapping", "kalman_grid", FakeMapper)
+    entry.config_loader, entry.config_source = (lambda: 1 / 0), "tests:Nowhere"
+    with pytest.raises(LoadFailed) as caught:
+        registry.config_model("mapping", "kalman_grid")
+    assert str(caught.value) == ("mapping plugin 'kalman_grid' is installed but failed to load: its config "
+                                 "tests:Nowhere: ZeroDivisionError: division by zero")
 
 
 def test_every_declared_behaviour_is_a_leaf_named_like_its_class():

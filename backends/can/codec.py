@@ -21,8 +21,9 @@ import can
 import cantools
 from crccheck.crc import Crc8SaeJ1850
 
+from .config import BITRATE  # the bus's bit rate, beside the settings that default to it
+
 DBC_PATH = Path(__file__).with_name("earthcut.dbc")
-BITRATE = 250_000
 
 #: why a frame was rejected (stable names, for counters and fault messages)
 REJECTIONS = ("unknown_id", "not_extended", "bad_length", "bad_crc", "bad_counter", "out_of_range", "both_ports")

@@ -20,12 +20,13 @@ from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field
 
 from earthcut.model.frames import Transform
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.messages import LidarScan, StereoPair
 from earthcut.plugins.base import Plugin, PluginConfig
+
+from .config import InspectionConfig  # re-exported: the settings live apart (config.py)
 
 FloatArray = NDArray[np.float64]
 
@@ -86,13 +87,6 @@ class Reconstruction:
     def compute_s(self) -> float:
         """Wall seconds of the whole reconstruction."""
         return float(self.timings.get("total_s", sum(self.timings.values())))
-
-
-class InspectionConfig(PluginConfig):
-    """Settings every inspection plugin has."""
-
-    cell: float = Field(0.03, ge=0.01, le=0.2, description="cell of the reconstructed elevation grid [m]")
-    margin: float = Field(0.2, ge=0.0, le=2.0, description="reconstruct this far beyond the ROI polygon [m]")
 
 
 class InspectionPlugin(Plugin, abc.ABC):

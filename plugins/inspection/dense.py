@@ -32,12 +32,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
 
 from earthcut.model.frames import Transform
 from earthcut.model.grid import HeightMap
 from earthcut.model.lazy import lazy_module
 from earthcut.model.messages import CameraIntrinsics, StereoPair
+
+from .config import DenseSettings  # re-exported: the settings live apart (config.py)
 
 cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
@@ -48,25 +49,6 @@ BoolArray = NDArray[np.bool_]
 COARSE_STEP = 40  # px between the rays cast onto the prior
 COARSE_SCALE = 4  # downscale of the range-finding SGBM without a prior
 WIDE_RANGE = (8.0, 256.0)  # px, searched without a prior
-
-
-class DenseSettings(BaseModel):
-    """How one pair is matched (a section of the inspection plugins' configs)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    block: int = Field(5, ge=3, le=11, description="SGBM block size [px], odd")
-    margin: float = Field(6.0, ge=1.0, le=64.0, description="search this far beyond the predicted disparities [px]")
-    uniqueness: int = Field(5, ge=0, le=50, description="SGBM uniqueness ratio [%]")
-    lr_max_diff: int = Field(1, ge=0, le=4, description="SGBM left-right check tolerance [px]")
-    refine: bool = Field(True, description="sub-pixel Lucas-Kanade refinement (off: SGBM's own sub-pixel)")
-    window: int = Field(11, ge=3, le=31, description="refinement window [px], odd")
-    iterations: int = Field(3, ge=1, le=20, description="refinement iterations")
-    smooth: float = Field(1.0, ge=0.0, le=3.0, description="Gaussian sigma applied before refining [px]")
-    max_shift: float = Field(1.0, gt=0.0, le=4.0, description="refinement may move SGBM's disparity this far [px]")
-    min_texture: float = Field(3.0, ge=0.0, description="least grey-level std in the window (flat grey: machine)")
-    min_correlation: float = Field(0.8, ge=-1.0, le=1.0, description="least ZNCC of the window after warping")
-    stride: int = Field(2, ge=1, le=16, description="triangulate every stride-th pixel in u and v")
 
 
 @dataclass(frozen=True)

@@ -16,22 +16,11 @@ from numpy.typing import NDArray
 
 from earthcut.model.lazy import lazy_module
 
+from .config import FeatureConfig  # re-exported: the settings live apart (config.py)
+
 cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class FeatureConfig:
-    """Settings of :func:`detect`."""
-
-    count: int = 400  # features kept per image
-    threshold: int = 50  # FAST intensity threshold (on the sim's soil: 20 -> ~48k corners, 50 -> ~11k)
-    min_threshold: int = 12  # halve the threshold down to this while fewer than 4 x count corners are found
-    cell: int = 40  # px, side of a bucketing cell (1280 x 720: 32 x 18 cells)
-    per_cell: int = 1  # best corners kept per cell before the global ranking
-    border: int = 16  # px kept free at the image edge
-    void_margin: int = 12  # px kept free around areas (5 x 5 or more) of value 0
 
 
 @dataclass(frozen=True)

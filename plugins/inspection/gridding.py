@@ -29,34 +29,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
 
 from earthcut.model.frames import Transform
 from earthcut.model.grid import GridSpec
 
 from .base import Reconstruction
+from .config import GriddingSettings  # re-exported: the settings live apart (config.py)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 MAD_TO_SIGMA = 1.4826  # sigma of a normal distribution per median absolute deviation
 MAX_SLOPE = 3.0  # dz/dx beyond which neighbouring medians are not trusted as the ground's slope (72 deg)
-
-
-class GriddingSettings(BaseModel):
-    """How points become cells (a section of the inspection plugins' configs)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    fit: Literal["mean", "plane"] = Field("mean", description="cell height: mean of the carried heights or a plane")
-    reject_sigma: float = Field(3.0, gt=0.0, description="drop points this many robust sigmas from the cell median")
-    min_spread: float = Field(0.002, gt=0.0, description="floor of the robust sigma and of the cell std [m]")
-    min_count: int = Field(3, ge=1, description="fewest kept points for a cell to count")
-    correlation: float = Field(4.0, ge=1.0, description="points per independent measurement (variance inflation)")
 
 
 @dataclass(frozen=True)

@@ -26,12 +26,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from earthcut.model.lazy import lazy_module
+
+from .config import KltConfig  # re-exported: the settings live apart (config.py)
 
 cv2 = lazy_module("cv2")  # imported on first use: a mission check never loads it (model/lazy.py)
 
@@ -42,26 +43,6 @@ Pyramid = list[NDArray]  # float32 levels, or uint16 ones holding grey x FIXED
 
 REMAP_ROWS = 30000  # cv2.remap maps must have fewer than 32767 rows
 FIXED = 64.0  # a uint16 pyramid holds grey levels times this
-
-
-@dataclass(frozen=True)
-class KltConfig:
-    """Settings of :func:`track`."""
-
-    window: int = 21  # px, odd side of the square patch (at every level)
-    levels: int = 3  # pyramid levels used, 1 = full resolution only
-    iterations: int = 20  # at most, per level
-    epsilon: float = 0.01  # px: converged when the window's corners move less at level 0
-    coarse_epsilon: float = 0.1  # level px, the same at the coarser levels (the finer ones refine)
-    model: Literal["affine", "translation"] = "affine"
-    affine_levels: int = 8  # the finest this many levels fit the affine; coarser ones only shift the initial one
-    photometric: bool = True  # fit gain and bias of the target patch to the template
-    min_det: float = 0.25  # det(A) outside [min_det, max_det]: the warp degenerated
-    max_det: float = 4.0
-    min_texture: float = 4.0  # smallest eigenvalue of the template's structure tensor per pixel [grey^2/px^2]
-    give_up: int = 4  # iterations into level 0 after which a track above ``give_up_residual`` is dropped
-    give_up_residual: float = 0.8  # (normalised residual; unrelated texture is ~1-1.4)
-    chunk: int = 1024  # tracks iterated together (sorted by target image: the image stays in cache)
 
 
 @dataclass(frozen=True)

@@ -36,15 +36,15 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field
 from scipy.spatial.transform import Rotation
 
 from earthcut.model.frames import Transform
 from earthcut.model.lazy import lazy_module
 from earthcut.model.messages import LidarScan
 
-from .base import InspectionCapture, InspectionConfig, InspectionPlugin, PoseSigma, Reconstruction, roi_grid
-from .gridding import GriddingSettings, cell_stats, reconstruction
+from .base import InspectionCapture, InspectionPlugin, PoseSigma, Reconstruction, roi_grid
+from .config import LidarOnlyConfig  # re-exported: the settings live apart (config.py)
+from .gridding import cell_stats, reconstruction
 from .plots import fill_orthophoto
 
 # KISS-ICP, imported on first use: a mission check never loads it (model/lazy.py)
@@ -52,22 +52,6 @@ kiss_config = lazy_module("kiss_icp.config")
 kiss_pipeline = lazy_module("kiss_icp.kiss_icp")
 
 FloatArray = NDArray[np.float64]
-
-
-class LidarOnlyConfig(InspectionConfig):
-    """``LidarOnlyInspection``'s settings."""
-
-    cell: float = Field(0.05, ge=0.01, le=0.2, description="cell of the reconstructed grid [m] (sparser than stereo)")
-    voxel: float = Field(0.25, gt=0.0, le=2.0, description="KISS-ICP map voxel [m]")
-    threshold: float = Field(0.3, gt=0.0, le=5.0, description="KISS-ICP fixed correspondence threshold [m]")
-    min_range: float = Field(1.0, ge=0.0, description="drop returns nearer than this [m]")
-    max_range: float = Field(30.0, gt=0.0, description="drop returns farther than this [m]")
-    body_margin: float = Field(0.2, ge=0.0, description="drop returns this close to the machine's body boxes [m]")
-    normal_voxel: float = Field(0.5, gt=0.0, description="voxel of the normals behind the degeneracy test [m]")
-    min_eigen_ratio: float = Field(0.02, gt=0.0, lt=1.0,
-                                   description="a direction is constrained above this share of the best one")
-    max_sigmas: float = Field(5.0, gt=0.0, description="drop ICP corrections beyond this many prior sigmas")
-    gridding: GriddingSettings = GriddingSettings(correlation=1.0)
 
 
 def _matrix(pose: Transform) -> FloatArray:

@@ -25,41 +25,19 @@ whole compute) and the BA's figures. On the simulator's Fig. 9 sweeps (12 pairs 
 from __future__ import annotations
 
 import time
-from typing import ClassVar, Literal
+from typing import ClassVar
 
 import numpy as np
-from pydantic import Field
 
 from . import gridding
 from .ba import RigProblem, full_ba, two_step_ba
 from .ba.rotation import log_so3
-from .base import InspectionCapture, InspectionConfig, InspectionPlugin, Reconstruction, roi_grid
-from .dense import DenseSettings, dense_points
-from .features import FeatureConfig
-from .gridding import GriddingSettings
+from .base import InspectionCapture, InspectionPlugin, Reconstruction, roi_grid
+from .config import MultiViewStereoConfig  # re-exported: the settings live apart (config.py)
+from .dense import dense_points
 from .plots import orthophoto
-from .tracking import TrackingConfig, track_sweep
+from .tracking import track_sweep
 from .views import choose_views, roi_samples, visibility
-
-
-class MultiViewStereoConfig(InspectionConfig):
-    """Settings of the multi-view-stereo inspection."""
-
-    cell: float = Field(0.04, ge=0.01, le=0.2, description="cell of the reconstructed elevation grid [m]")
-    adjustment: Literal["two_step", "full"] = Field("two_step", description="two-step BA (the paper's) or full BA")
-    sample_points: int = Field(3000, ge=50, description="points in step 1 of the two-step BA")
-    huber_px: float = Field(2.0, gt=0, description="robust loss threshold of the BA [px]")
-    dense_pairs: int = Field(3, ge=1, description="most stereo pairs matched for the dense surface: those that "
-                                                  "together see the ROI dense_depth times over (views.choose_views)")
-    dense_depth: int = Field(3, ge=1, description="views of each ROI cell the dense pairs are chosen for")
-    tracking: TrackingConfig = Field(
-        default_factory=lambda: TrackingConfig(features=FeatureConfig(count=250)),
-        description="feature tracking; 250 corners per keyframe: the poses come out as well as with 400 (the "
-                    "kinematic priors' common error dominates), in 0.7x the time")
-    dense: DenseSettings = Field(default_factory=lambda: DenseSettings(stride=3),
-                                 description="dense stereo; every 3rd pixel: ~7 points per 4 cm cell and pair, "
-                                             "as accurate as every 2nd at 0.6x the gridding time")
-    gridding: GriddingSettings = Field(default_factory=GriddingSettings)
 
 
 class MultiViewStereo(InspectionPlugin):

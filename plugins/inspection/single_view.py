@@ -21,20 +21,14 @@ from numpy.typing import NDArray
 from earthcut.model.grid import HeightMap
 from earthcut.model.messages import StereoPair
 
-from .base import InspectionCapture, InspectionConfig, InspectionPlugin, Reconstruction, roi_grid
-from .dense import DenseSettings, dense_points
-from .gridding import GriddingSettings, cell_stats, reconstruction
+from .base import InspectionCapture, InspectionPlugin, Reconstruction, roi_grid
+from .config import SingleViewConfig  # re-exported: the settings live apart (config.py)
+from .dense import dense_points
+from .gridding import cell_stats, reconstruction
 from .plots import fill_orthophoto
 from .views import choose_views, roi_samples, visibility
 
 FloatArray = NDArray[np.float64]
-
-class SingleViewConfig(InspectionConfig):
-    """``SingleViewStereo``'s settings."""
-
-    dense: DenseSettings = DenseSettings()
-    gridding: GriddingSettings = GriddingSettings()
-
 
 def choose_pair(pairs: Sequence[StereoPair], roi: FloatArray, prior: HeightMap | None = None) -> int:
     """Index of the pair seeing most of the ROI (at the prior's heights, else level ground at 0), middle first."""

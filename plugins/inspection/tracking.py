@@ -38,7 +38,6 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,8 +45,8 @@ from numpy.typing import NDArray
 from earthcut.model.grid import HeightMap
 from earthcut.model.messages import StereoPair
 
-from .features import FeatureConfig
-from .klt import KltConfig, KltResult
+from .config import TrackingConfig  # re-exported: the settings live apart (config.py)
+from .klt import KltResult
 from .observations import Observations
 from .track_checks import CHECKS, Verdict, epipolar_inliers, judge, pair_checks
 from .track_geometry import (intersect_heightmap, map_normals, pixel_rays, plane_jacobian, point_normals, project,
@@ -58,41 +57,6 @@ from .track_stages import (_RESULT_FIELDS, FeatureSet, Sweep, Tracks, assemble, 
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-
-@dataclass(frozen=True)
-class TrackingConfig:
-    """Settings of :func:`track_sweep`; the defaults suit 12-60 pairs of a 60 deg sweep at ~4 m.
-
-    The bulk KLT runs on one pyramid level (21 px window): the pilot's 5-level tracks
-    have already taken out the pose priors' error (median ~13 px -> ~0.6 px); the
-    predictions of a (keyframe, pair) it could not correct are tracked, forward and
-    back, with the pilot's depth instead.
-    """
-
-    features: FeatureConfig = FeatureConfig()
-    klt: KltConfig = KltConfig(levels=1, iterations=10, epsilon=0.03)  # after the pilot's correction one level does
-    keyframe_step: int = 4  # detect in pairs about this many apart (the first and the last among them)
-    max_span: int = 4  # track into pairs at most this many away from the keyframe
-    margin: float = 4.0  # px: predicted windows must lie this far inside the target image
-    stereo_levels: int = 1  # pyramid levels of the left-right tracks in the keyframes (predicted to ~1 px)
-    pilot: int = 16  # pilot features per keyframe and pair; 0 disables the correction
-    pilot_levels: int = 5  # pyramid levels of the pilot tracks (catch ~50 px: two poses 2 sigma off)
-    pilot_threshold: float = 2.0  # px, RANSAC inlier distance of the correction
-    fb_threshold: float = 0.5  # px, forward-backward error
-    fb_model: Literal["affine", "translation"] = "translation"  # backward tracks (the template is already unwarped)
-    fb_window: int = 15  # px, window of the backward tracks (a consistency check: a smaller window will do)
-    max_residual: float = 0.5  # KLT RMS residual / template standard deviation (good: ~0.3, unrelated: ~1)
-    epipolar_threshold: float = 1.0  # px, RANSAC fundamental matrix inlier distance
-    epipolar_min_tracks: int = 15  # fewer tracks between a keyframe and a pair: no epipolar check
-    row_threshold: float = 0.5  # px, |v_left - v_right| within a rectified pair
-    disparity_threshold: float = 2.0  # px, |disparity - the one the 3D point predicts|
-    depth_range: tuple[float, float] = (1.5, 15.0)  # m, searched without a map
-    search_level: int = 2  # pyramid level of the disparity search without a map
-    search_half: int = 4  # half side of the search patch at that level
-    normal_neighbours: int = 12  # stereo points per ground-plane fit
-    min_frames: int = 2  # a point must be seen in this many pairs
-    image_dtype: Literal["uint16", "float32"] = "uint16"  # of the pyramids: uint16 (grey x 64) halves the memory
 
 
 @dataclass(frozen=True)

@@ -24,15 +24,14 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from pydantic import Field
 
 from earthcut.model.hydraulics import split_velocity
 from earthcut.model.lazy import lazy_module
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 
-from .base import MpcConfig
 from .checked_tick import CheckedTickMpc
+from .config import CvxpyMpcConfig  # re-exported: the plugin's settings live apart (config.py)
 from .osqp_mpc import ACCEPT_LIMIT_EXCESS
 from .problem import ProblemBuilder, TrackingProblem
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
@@ -40,16 +39,6 @@ from .tick_inputs import TickInputs
 from .warm_start import rollout
 
 cp = lazy_module("cvxpy")  # imported on first use: a mission check never loads it (model/lazy.py)
-
-
-class CvxpyMpcConfig(MpcConfig):
-    """MPC settings plus the cvxpy solver to use."""
-
-    solver: str = Field("CLARABEL", description="any solver in cvxpy.installed_solvers() "
-                                                "(CLARABEL, OSQP, SCS, ...)")
-    solver_options: dict[str, Any] = Field(default_factory=dict,
-                                           description="keyword arguments passed on to the solver "
-                                                       "(e.g. tolerances, max_iter)")
 
 
 @dataclass

@@ -16,7 +16,6 @@ import time as _time
 from typing import ClassVar
 
 import numpy as np
-from pydantic import Field
 
 from earthcut.model.hydraulics import split_velocity
 from earthcut.model.lazy import lazy_module
@@ -24,8 +23,8 @@ from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 
 from .assembly import QpAssembler, QpValues
-from .base import MpcConfig
 from .checked_tick import CheckedTickMpc
+from .config import OsqpMpcConfig  # re-exported: the plugin's settings live apart (config.py)
 from .problem import ProblemBuilder, TrackingProblem
 from .qp_layout import QpLayout
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
@@ -36,21 +35,6 @@ osqp = lazy_module("osqp")  # imported on first use: a mission check never loads
 
 #: relative excess over a limit (flow, power, velocity) tolerated in the command of an early-stopped solve
 ACCEPT_LIMIT_EXCESS = 5e-3
-
-
-class OsqpMpcConfig(MpcConfig):
-    """MPC settings plus OSQP's (osqp 1.x names)."""
-
-    eps_abs: float = Field(1e-4, gt=0.0)
-    eps_rel: float = Field(1e-4, gt=0.0)
-    max_iter: int = Field(1000, ge=1, description="caps a cold start far from the reference at ~0.1 s; an "
-                                                  "unfinished iterate is used when its command keeps the limits")
-    check_termination: int = Field(2, ge=1, description="iterations between termination checks")
-    rho: float = Field(0.1, gt=0.0)
-    adaptive_rho_interval: int = Field(25, ge=0)
-    polishing: bool = False
-    scaling: int = Field(0, ge=0, description="OSQP Ruiz passes; the rows are already of order one and "
-                                              "each pass costs about as much as the refactorisation")
 
 
 class OsqpMpc(CheckedTickMpc):
