@@ -55,7 +55,7 @@ from .results import PHASES, CyclePlan, DiggingProfile, DumpLanding, Outcome, Ph
 from .swept_volume import apply_cut
 from .time_allocation import PumpLimits, acceleration_limits, allocate, with_ramps
 from .tip_grading import UNREACHABLE_REST, plan_tip_grading
-from .waypoints import dump_poses, hover_pose, lift_pose, transit_pose
+from .waypoints import dump_poses, empties, hover_pose, lift_pose, transit_pose
 
 FloatArray = NDArray[np.float64]
 
@@ -404,12 +404,21 @@ class ExcavationPlanner(PlanningPlugin):
             return CyclePlan(Outcome.DUMP_UNREACHABLE, f"none of the {len(found)} places of the dump area that take "
                                                        f"the load is within reach of this base location")
         places = np.flatnonzero(reachable)[: c.dump_tries]
+        # the first place whose dump pose empties the bucket; else the first with any (a part load it does not
+        # let go of is carried into the next cycle and spills where the bucket next tilts, on the work)
+        holding_on = None
         for point, height, top in zip(found.points[places], found.pile_height[places], found.pile_top[places]):
             edge = release_height(area, field.grid, field.heights, point, float(top))
             goals = dump_poses(self.arm, field, base, point, c.dump_clearance, c.clearance, fill=fill, edge_z=edge,
                                offsets=c.dump_offsets)
-            if goals is not None:
-                return goals, DumpLanding(float(point[0]), float(point[1]), edge, float(height), load)
+            if goals is None:
+                continue
+            landing = DumpLanding(float(point[0]), float(point[1]), edge, float(height), load)
+            if empties(self.arm, goals[1]):
+                return goals, landing
+            holding_on = holding_on or (goals, landing)
+        if holding_on is not None:
+            return holding_on
         return CyclePlan(Outcome.DUMP_UNREACHABLE, f"no carry and dump pose over the {len(places)} lowest places of "
                                                    f"the dump area round ({area.centre[0]:.2f}, "
                                                    f"{area.centre[1]:.2f}) that take the load ({len(found)} do)")

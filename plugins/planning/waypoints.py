@@ -160,6 +160,12 @@ def _straight_free(arm: ArmModel, field: CollisionField, a: FloatArray, b: Float
     return bool(np.all(ok & arm.holds(pose.bucket_angle, spill_margin)))
 
 
+def empties(arm: ArmModel, dump: FloatArray) -> bool:
+    """Whether the bucket opened at the dump pose ``dump`` tilts past :data:`EMPTY_TILT` (and so lets go of all of
+    a part load, not only what is beyond its tilt's share)."""
+    return bool(arm.opening_up(arm.pose_of(np.asarray(dump, dtype=float)[None]).bucket_angle)[0] <= np.cos(EMPTY_TILT))
+
+
 def dump_poses(arm: ArmModel, field: CollisionField, base: BasePose, dump_site: Sequence[float], clearance: float,
                margin: float, fill: float = 1.0, *, edge_z: float | None = None,
                offsets: Sequence[float] = LANDING_OFFSETS) -> tuple[FloatArray, FloatArray] | None:
