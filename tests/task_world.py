@@ -41,7 +41,8 @@ class SoilLevel:
     landslip_after_cycle: int | None = None  # add `landslip` once this many cuts are done
     landslip: float = 0.0
     map_blind: float = 0.0  # soil the LiDAR map does not see (until an inspection is fused into it)
-    landslip_after_inspections: int | None = None  # add `landslip` once this many inspections are done
+    landslip_after_inspections: int | tuple[int, ...] | None = None  # add `landslip` once this many inspections
+    #                                                                      are done (at each count of a tuple)
     cuts: int = 0
     pending: float = 0.0  # what the planned cut under way will remove
 
@@ -215,7 +216,8 @@ class ScriptedInspection(Plugin):
         grid = roi_grid(capture.roi, 0.1, 0.0)
         heights = np.full(grid.shape, self.world.excess + self.bias)  # the quick mission's target is level at 0 m
         world = self.world
-        if world.landslip_after_inspections is not None and len(self.captures) == world.landslip_after_inspections:
+        after = world.landslip_after_inspections
+        if after is not None and len(self.captures) in ((after,) if isinstance(after, int) else after):
             world.excess += world.landslip  # slips in right after this inspection has seen the share
         zeros = np.zeros(grid.shape)
         return Reconstruction(grid, heights, zeros + 1e-6, zeros, np.ones(grid.shape, dtype=np.int64),

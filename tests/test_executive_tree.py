@@ -225,8 +225,18 @@ def test_slope45_default_tree_is_the_whole_task(registry):
     # a base location whose work fails is recorded and passed over, in both rounds; the mission fails at the end
     assert names.count("BaseLocationUnfinished") == 2
     rounds = next(n for n in built.root.iterate() if n.name == "BaseLocations")
-    assert [c.name for c in rounds.children] == ["ForEachBaseLocation", "RevisitBaseLocations",
+    assert [c.name for c in rounds.children] == ["ForEachBaseLocation", "RevisitRoundsDone",
                                                  "AllBaseLocationsFinished?"]
+    # the revisit round is repeated while a share finished before is out of tolerance again (bounded), and the
+    # rounds' end, however it comes, goes on to the check of every base location
+    done = rounds.children[1]
+    assert isinstance(done, py_trees.decorators.FailureIsSuccess)
+    repeat = done.decorated
+    assert isinstance(repeat, py_trees.decorators.Retry) and repeat.num_failures == 2
+    assert [c.name for c in repeat.decorated.children] == ["RevisitBaseLocations", "RecheckBaseLocations"]
+    recheck = repeat.decorated.children[1].decorated
+    assert [c.name for c in recheck.children] == ["NotFinishedEarlier", "WithinTolerance?"]
+    assert isinstance(recheck.children[0], py_trees.decorators.Inverter)
 
 
 @pytest.mark.parametrize("remove", ["settings", "plugin"])

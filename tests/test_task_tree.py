@@ -194,3 +194,20 @@ def test_a_share_that_falls_out_of_tolerance_after_its_base_location_is_done_is_
     second_round = [c for c in run.log.cycles if c.start > inspections[1].end]
     assert second_round and all(c.base_index == 0 for c in second_round)
     assert world.excess <= 0.1
+
+
+def test_the_revisit_round_is_repeated_while_a_finished_share_falls_out_of_tolerance_again(tmp_path):
+    """Soil slips in (over both shares: one soil level in this world) after the first round's inspections, after
+    the first base location's revisit and after the second's: the recheck that ends the revisit round finds the
+    first share out of tolerance again, and a second round digs it once more (which lowers the second's soil
+    too, so it is passed over); then both are within and the rounds end."""
+    path = two_base_mission(tmp_path)
+    world = SoilLevel(excess=0.25, landslip=0.25)
+    world.landslip_after_inspections = (2, 3, 4)
+    run = run_scripted(path, world, 2400.0)
+    assert run.outcome.status == "success", run.outcome.reason
+    inspections = run.log.inspections
+    assert [r.base_index for r in inspections] == [0, 1, 0, 1, 0]  # round 1; revisit round 1; revisit round 2
+    assert all(r.passed for r in inspections)
+    assert [c for c in run.log.cycles if c.start > inspections[3].end]  # dug again in the second revisit round
+    assert world.excess <= 0.1

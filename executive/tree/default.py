@@ -32,15 +32,23 @@ one, so ``earthcut tree --format yaml`` shows an author exactly what to start fr
         │       │               │           └── WithinTolerance?        -- the mean criterion drops then
         │       │               ├── Inspect
         │       │               └── InspectionPassed?      -- failure re-enters digging
-        │       └── RevisitBaseLocations (ForEach /mission/base_locations)
-        │           └── RevisitIfNeeded (Selector, memory)
-        │               ├── WithinTolerance?   -- its share still within: passed over
-        │               └── AtBaseLocationAgain: MoveBase, RedigUntilInspectionPasses (as above)
+        │       ├── RevisitRoundsDone (FailureIsSuccess)
+        │       │   └── RevisitRounds (Retry REVISIT_ROUNDS)
+        │       │       └── RevisitRound (Sequence, memory)
+        │       │           ├── RevisitBaseLocations (ForEach /mission/base_locations)
+        │       │           │   └── RevisitIfNeeded (Selector, memory)
+        │       │           │       ├── FinishedEarlier?, WithinTolerance?   -- still within: passed over
+        │       │           │       └── AtBaseLocationAgain: MoveBase, RedigUntilInspectionPasses (as above)
+        │       │           └── RecheckBaseLocations (ForEach): NotFinishedEarlier or WithinTolerance?
+        │       └── AllBaseLocationsFinished?
         └── Report
 
 Soil that a later base location's cycles shed (at the crest of a face it runs down to the
-toe, into a lane already finished) is why the second round exists; a base location whose
-share the map still shows within tolerance is not driven to again.
+toe, into a lane already finished; the edges of a bucket wider than the lanes' spacing) is why
+the revisit rounds exist; a base location whose share the map still shows within tolerance
+is not driven to again. A round is repeated (at most ``REVISIT_ROUNDS`` in all) while the
+recheck after it finds a share that was finished out of tolerance again: on slope45 the last
+lane revisited put the first two back to 95-96 % of their cells within tolerance.
 
     TipGrade / NormalDig (Sequence, memory):
         PlanCycle(profile), Approach, Cut, Lift, Convey, Dump   -- each phase MPC-tracked
@@ -62,6 +70,10 @@ from earthcut.behaviours import keys
 
 if TYPE_CHECKING:  # the mission package imports this module; no import back at run time
     from ..mission.schema import Mission
+
+
+#: revisit rounds at most: each goes round the base locations whose share is out of tolerance again
+REVISIT_ROUNDS = 2
 
 
 def _sequence(name: str, children: list[Any], memory: bool = True) -> dict[str, Any]:
@@ -112,11 +124,22 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
         _sequence("StillWithinTolerance", ["FinishedEarlier", "WithinTolerance"]),
         _sequence("AtBaseLocationAgain", ["MoveBase", copy.deepcopy(work), "BaseLocationFinished"]),
         "BaseLocationUnfinished"]}}
+    # the revisit round again (REVISIT_ROUNDS in all) while a share finished before is out of tolerance once more:
+    # the last base location revisited sheds soil into its neighbours' lanes too; a share left unfinished does not
+    # call for another round (it is worked again only with the others)
+    recheck = {"Selector": {"name": "StillWithinOrUnfinished", "memory": True, "children": [
+        {"Inverter": {"name": "NotFinishedEarlier", "child": "FinishedEarlier"}}, "WithinTolerance"]}}
+    revisit_round = _sequence("RevisitRound", [
+        {"ForEach": {"name": "RevisitBaseLocations", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
+                     "child": revisit}},
+        {"ForEach": {"name": "RecheckBaseLocations", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
+                     "child": recheck}},
+    ])
     rounds = _sequence("BaseLocations", [
         {"ForEach": {"name": "ForEachBaseLocation", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
                      "child": per_base}},
-        {"ForEach": {"name": "RevisitBaseLocations", "source": keys.BASE_LOCATIONS, "target": keys.BASE_LOCATION,
-                     "child": revisit}},
+        {"FailureIsSuccess": {"name": "RevisitRoundsDone", "child": {
+            "Retry": {"name": "RevisitRounds", "num_failures": REVISIT_ROUNDS, "child": revisit_round}}}},
         "AllBaseLocationsFinished",
     ])
     guard = {"EternalGuard": {"name": "SafetyGuard",
