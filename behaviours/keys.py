@@ -7,6 +7,8 @@ remapped per leaf in a mission's ``tree:`` section.
 
 from __future__ import annotations
 
+from typing import Any
+
 # Written by the executive before the first tick (from the mission file).
 BASE_LOCATIONS = "/mission/base_locations"  #: list[BasePose], in visiting order
 BASE_LOCATION = "/mission/base_location"  #: BasePose of the base location being worked (ForEach target)
@@ -28,3 +30,24 @@ MACHINE_COMMAND = "/machine/command"  #: the velocities last commanded (4,), for
 CYCLE_PLAN = "/cycle/plan"  #: the CyclePlan of the dig cycle under way
 CALIBRATION_SOURCE = "/calibration/source"  #: where the sensor extrinsics came from ("nominal" or a file)
 FINAL_MAP_ERROR = "/report/final_map_error"  #: ErrorStats of the map over the ROI when the task ended
+
+# What the executive writes before the first tick (earthcut.executive.mission.runtime.seed_blackboard): a
+# leaf's input on one of these keys always has a writer.
+SEEDED = (BASE_LOCATIONS, ROI, TARGET, TOLERANCES, INSPECTION, DUMP_SITE, WORK_SHARES, CALIBRATION)
+
+
+def _types() -> dict[str, Any]:
+    """The data type of each key: a port's declared type where it names the key (Any: not checked)."""
+    import numpy as np  # noqa: PLC0415
+
+    from earthcut.model.dump_area import DumpArea  # noqa: PLC0415
+    from earthcut.model.frames import BasePose  # noqa: PLC0415
+    from earthcut.model.messages import LidarScan, MachineState  # noqa: PLC0415
+    from earthcut.model.work_share import WorkShare  # noqa: PLC0415
+
+    return {BASE_LOCATIONS: list[BasePose], BASE_LOCATION: BasePose, ROI: np.ndarray, DUMP_SITE: DumpArea,
+            WORK_SHARES: list[WorkShare], LIDAR_SCANS: list[LidarScan], MACHINE_ESTIMATE: MachineState,
+            MACHINE_COMMAND: np.ndarray, LAST_SCAN_TIME: dict, CALIBRATION_SOURCE: str}
+
+
+TYPES: dict[str, Any] = _types()

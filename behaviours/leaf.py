@@ -23,20 +23,31 @@ from typing import Any, ClassVar
 
 import py_trees
 from py_trees.common import Access, Status
+from py_trees.ports import PortInformation
 from pydantic import BaseModel, ConfigDict
 
 from earthcut.model.messages import Fault, FaultSeverity
 
+from . import keys
 from .context import MissionContext
 from .plugin_gate import PluginFault, guarded
 
 
-@dataclass(frozen=True)
-class Port:
-    """A blackboard key a leaf reads or writes; ``key`` is the default location."""
+@dataclass(frozen=True, init=False)
+class Port(PortInformation):
+    """A blackboard key a leaf reads or writes: py_trees' typed port (:class:`~py_trees.ports.PortInformation`:
+    data type, required, description) with ``key``, the default location a tree may remap.
 
-    key: str
-    description: str
+    The data type defaults to the key's (:data:`.keys.TYPES`); the tree builder checks that the leaves sharing
+    a key agree on it and that every required input has a writer (:mod:`earthcut.executive.tree.wiring`).
+    """
+
+    key: str = ""
+
+    def __init__(self, key: str, description: str = "", data_type: Any = None, required: bool = True):
+        object.__setattr__(self, "key", key)
+        super().__init__(data_type=keys.TYPES.get(key, Any) if data_type is None else data_type,
+                         required=required, description=description)
 
 
 class LeafConfig(BaseModel):

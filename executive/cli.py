@@ -23,6 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from earthcut.model.cli_types import finite, whole
+from .calibrate_cli import add_calibrate_parser
+from .operator_cli import add_operator_parsers
+from .operator_cli import cmd_operator as _cmd_operator, cmd_pause as _cmd_pause, cmd_resume_run as _cmd_resume_run, cmd_stop as _cmd_stop  # noqa: E501,F401 - main() finds them by name
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_NOT_RUNNABLE, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
@@ -40,13 +43,25 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: earthcut's version, looked up only when asked for (the other commands skip the lookup)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 default: Any = argparse.SUPPRESS, help: str | None = None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        print(f"{parser.prog} {_version()}")
+        parser.exit()
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="earthcut",
         description="Behaviour-tree task executive for an autonomous excavator: validate, show and run missions.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
-                        help="print earthcut's version and exit")
+    parser.add_argument("--version", action=_VersionAction, help="print earthcut's version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("validate", help="check mission files (exit 0 when valid, 2 with located messages when not)")
@@ -70,8 +85,9 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("tree", help="print a mission's task tree")
     p.add_argument("mission", metavar="MISSION", help="a mission file")
-    p.add_argument("--format", choices=("unicode", "ascii", "dot", "yaml"), default=None,
-                   help="unicode (default where the terminal can), ascii, dot (Graphviz) or yaml (a tree: section)")
+    p.add_argument("--format", choices=("unicode", "ascii", "dot", "yaml", "xml"), default=None,
+                   help="unicode (default where the terminal can), ascii, dot (Graphviz), yaml (a tree: section) or "
+                        "xml (BehaviorTree.CPP v4, with the node models for Groot2)")
 
     sub.add_parser("plugins", help="list installed plugins, backends and behaviours, by family")
 
@@ -141,6 +157,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object {initial_cost, final_cost, iterations, time_s}")
 
+    add_calibrate_parser(sub)
+    add_operator_parsers(sub)
+
     p = sub.add_parser("urdf", help="print the URDF of a machine file")
     p.add_argument("machine", metavar="MACHINE", help="a machine file, or a built-in name such as hx300")
     return parser
@@ -185,6 +204,15 @@ def print_messages(messages: Sequence[Any]) -> None:
     """Located errors or warnings, one a line, on stderr."""
     for message in messages:
         print(message, file=sys.stderr)
+
+
+# ----------------------------------------------------------------------------- calibrate
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibrate import run_calibrate  # noqa: PLC0415 - the renderer and OpenCV only for this command
+
+    return run_calibrate(args)
 
 
 # ----------------------------------------------------------------------------- validate
@@ -292,6 +320,10 @@ def _cmd_tree(args: argparse.Namespace) -> int:
         sys.stdout.write(dot_tree(built.root, mission.name))
     elif fmt == "yaml":
         sys.stdout.write(tree_yaml(built.root))
+    elif fmt == "xml":
+        from .tree.xml_write import tree_xml  # noqa: PLC0415
+
+        sys.stdout.write(tree_xml(built.root))
     else:
         sys.stdout.write(text_tree(built.root, fmt))
     return EXIT_OK

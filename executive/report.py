@@ -86,6 +86,8 @@ class RunReport:
     error: str | None = None  # a traceback, when a behaviour or the backend raised
     resumed: int = 0  # how many times the run was resumed from a checkpoint (earthcut run --resume)
     checkpoint: dict[str, Any] | None = None  # the last checkpoint written: machine time, cycles, size, write time
+    #: the operator station (with executive.operator_station): port, messages accepted and ignored, pauses, stop
+    operator_station: dict[str, Any] | None = None
 
     @staticmethod
     def now_iso() -> str:

@@ -28,7 +28,9 @@ from .checkpoint.resume import restore_run, restore_tree
 from .checkpoint.store import file_digest, peek, read
 from .checkpoint.writer import Checkpointer, RunIdentity, shared_objects
 from .cli import EXIT_FAILED, EXIT_INVALID, EXIT_NOT_RUNNABLE, EXIT_OK, default_out_dir, print_messages
+from .checkpoint.tree_state import busy_leaves
 from .mission import LoadedMission, Selection, load_mission
+from .operator_station import FILE_NAME as OPERATOR_FILE, HOST, SOURCE as OPERATOR_SOURCE, LinkSettings, OperatorStation
 from .mission.runtime import seed_blackboard, site_setup
 from .inspection_report import InspectionScorer
 from .dump_report import DumpRecorder
@@ -109,6 +111,24 @@ def _fill(report: RunReport, outcome: RunOutcome) -> None:
     report.error = outcome.error
 
 
+def _operator_station(mission: LoadedMission, out: Path, built: BuiltTree) -> OperatorStation | None | bool:
+    """The mission's operator station listening (None without one), or False (with why on stderr) if it cannot."""
+    settings = mission.spec.executive.operator_station
+    if settings is None:
+        return None
+    try:
+        station = OperatorStation(LinkSettings(settings.port, settings.heartbeat, settings.heartbeat_timeout_s,
+                                               settings.connect_timeout_s), out,
+                                  quiet=lambda: not busy_leaves(built.root))
+    except OSError as exc:
+        print(f"cannot run: the operator station cannot listen on {HOST}:{settings.port} ({exc})", file=sys.stderr)
+        return False
+    waiting = (f"; the machine moves once its heartbeat comes (within {settings.connect_timeout_s:g} s)"
+               if settings.heartbeat else "")
+    print(f"operator station: listening on {HOST}:{station.port} ({out / OPERATOR_FILE}){waiting}", file=sys.stderr)
+    return station
+
+
 def _neutral_after(report: RunReport, outcome: RunOutcome, backend: Any) -> None:
     """Each stopping fault's ``neutral_after_ms``: machine time from it to valves neutral.
 
@@ -124,9 +144,16 @@ def _neutral_after(report: RunReport, outcome: RunOutcome, backend: Any) -> None
         except Exception:  # noqa: BLE001 - a backend that cannot say leaves the figure out
             known = {}
     stopped_at = _now(backend)
+    estops = [(f, known[id(f)]) for f in outcome.faults if f.source == "estop" and known.get(id(f)) is not None]
     for entry, fault in zip(report.faults, outcome.faults):
         if id(fault) in known:
             entry["neutral_after_ms"] = known[id(fault)]
+        elif fault.source == OPERATOR_SOURCE and fault.severity >= FaultSeverity.STOP:
+            # the runner e-stopped the backend on it: to the e-stop, then the backend's own time to neutral
+            after = next(((e.time - fault.time) * 1e3 + ms for e, ms in estops if e.time >= fault.time - 1e-9), None)
+            if after is None and stopped_at is not None:
+                after = max(stopped_at - fault.time, 0.0) * 1e3
+            entry["neutral_after_ms"] = after
         elif fault.severity >= FaultSeverity.STOP and stopped_at is not None and np.isfinite(fault.time):
             entry["neutral_after_ms"] = max(stopped_at - fault.time, 0.0) * 1e3
 
@@ -368,6 +395,9 @@ def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selecti
         except (CheckpointError, ValueError, NotImplementedError) as exc:
             print(f"cannot resume {out}: {exc}", file=sys.stderr)
             return EXIT_INVALID
+    station = _operator_station(mission, out, built)
+    if station is False:
+        return EXIT_INVALID
     settings = RunSettings(mission.spec.executive.tick_rate_hz, mission.spec.executive.max_duration_s)
     report = _report(mission, "error", "", backend_label, seed, built, [])
     report.started_at, report.resumed = identity.started_at, identity.resumed
@@ -401,8 +431,10 @@ def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selecti
         outcome = run_tree(built.root, backend, settings, handle_signals=handle_signals,
                            before_first_tick=before_first_tick, after_tick=after_tick,
                            resume=None if resume is None else resume.runner, checkpoint=checkpointer,
-                           tree_faults=lambda: context.log.faults)
+                           tree_faults=lambda: context.log.faults, supervisor=station or None)
     finally:
+        if station:
+            station.close()
         progress.close()
         if log is not None:
             summary = None if outcome is None else {
@@ -418,6 +450,8 @@ def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selecti
         report.files["run_log"] = RUN_LOG_FILE if resume is None else log_name
         report.timing["run_log"] = log_stats.as_dict()
     report.checkpoint = checkpointer.report()
+    if station:
+        report.operator_station = station.report()
     close = getattr(backend, "close", None)
     if close is not None:
         close()

@@ -3,7 +3,8 @@
 Each tick advances the backend by ``1 / tick_rate_hz`` (a simulator steps, a real
 machine waits), checks for stopping faults, then ticks the tree. The run ends when the
 tree succeeds or fails, when ``max_duration_s`` of machine time has passed, when a
-stopping fault is raised, or on SIGINT/SIGTERM. However it ends, the tree is stopped
+stopping fault is raised, when the supervisor (the operator station) asks for a stop, or
+on SIGINT/SIGTERM. However it ends, the tree is stopped
 (every running leaf's ``terminate()`` runs) and then the backend (valves neutral).
 
 Signals only set a flag (nothing else is safe in a handler); the loop checks it once
@@ -19,12 +20,14 @@ import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Protocol
 
+import numpy as np
 from py_trees.behaviour import Behaviour
 from py_trees.common import Status
 
 from earthcut.backends.base import Backend
-from earthcut.model.messages import Fault, FaultSeverity
+from earthcut.model.messages import ActuatorCommand, Fault, FaultSeverity
 
 from .report import BehaviourStats, Transition
 from .tree.nodes import node_type_of
@@ -38,6 +41,26 @@ MAX_HISTORY = 50_000
 class RunSettings:
     tick_rate_hz: float
     max_duration_s: float
+
+
+#: wall seconds between looks at the supervisor while holding a simulator (whose clock waits)
+HOLD_POLL_S = 0.02
+
+
+class Supervisor(Protocol):
+    """A stop and a hold from outside the process (:class:`~earthcut.executive.operator_station.OperatorStation`).
+
+    ``check(machine_now)``: a stopping fault to act on now, once (the loop e-stops the backend and ends the run
+    with it), or None. ``hold(machine_now)``: whether the loop holds this tick — the tree is not ticked; a real
+    machine's backend still advances (its time passes and its faults are watched), a simulator's does not (its
+    world waits, with its clock) and ``idle(seconds)`` waits a little wall time instead.
+    """
+
+    def check(self, machine_now: float) -> Fault | None: ...
+
+    def hold(self, machine_now: float) -> bool: ...
+
+    def idle(self, seconds: float) -> None: ...
 
 
 @dataclass
@@ -207,7 +230,8 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
              after_tick: Callable[[int, float], None] | None = None,
              resume: RunnerState | None = None,
              checkpoint: Callable[[Callable[[], RunnerState]], None] | None = None,
-             tree_faults: Callable[[], list[Fault]] | None = None) -> RunOutcome:
+             tree_faults: Callable[[], list[Fault]] | None = None,
+             supervisor: Supervisor | None = None) -> RunOutcome:
     """Run ``root`` against ``backend`` until it ends; the tree and the backend are always stopped.
 
     ``after_tick(tick, machine_time)`` is called after every tick of the tree (recording,
@@ -217,6 +241,9 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
     the tree are restored by the caller, the tree in ``before_first_tick``); machine time and
     ticks carry on from them. ``tree_faults()``: faults the leaves detected (a plugin that
     raised); a stopping one ends the run right after the tick that raised it, like a backend's.
+    ``supervisor``: a stop and hold from outside the process (the operator station), asked before
+    every advance of the backend and again before every tick of the tree: a stop e-stops the
+    backend at once and ends the run; a hold skips the tree's tick (see :class:`Supervisor`).
     """
     dt = 1.0 / settings.tick_rate_hz
     recorder = _Recorder(root, wall_clock)
@@ -227,6 +254,8 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
     status, reason, error = "error", "not started", None
     machine_start = machine_now = 0.0
     faults_seen = tree_faults_seen = 0
+    supervisor_faults: list[Fault] = []
+    held = False  # the last tick was held (the supervisor's hold)
     tick_wall_ms: list[float] = [] if resume is None else list(resume.tick_wall_ms)
 
     def runner_state() -> RunnerState:
@@ -247,15 +276,33 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
                 if request.signum is not None:
                     status, reason = "stopped", f"stopped by {signal.Signals(request.signum).name}"
                     break
+                if supervisor is not None and (stop := _supervised_stop(supervisor, backend, machine_now)):
+                    supervisor_faults.append(stop)
+                    status, reason = "stopped", f"fault {stop.code} from {stop.source}: {stop.message}"
+                    break
                 if machine_now - machine_start >= settings.max_duration_s - 1e-9:
                     status, reason = "stopped", f"timed out after {settings.max_duration_s:g} s of machine time"
                     break
+                holding = supervisor is not None and supervisor.hold(machine_now)
+                if holding and not backend.realtime:  # a simulator's world waits with its clock
+                    supervisor.idle(HOLD_POLL_S)
+                    continue
                 backend.advance(dt)
                 machine_now = backend.now()
                 stop, faults_seen = _first_stop(backend.faults(), faults_seen)
                 if stop is not None:
                     status, reason = "stopped", f"backend fault {stop.code} from {stop.source}: {stop.message}"
                     break
+                if supervisor is not None and (stop := _supervised_stop(supervisor, backend, machine_now)):
+                    supervisor_faults.append(stop)
+                    status, reason = "stopped", f"fault {stop.code} from {stop.source}: {stop.message}"
+                    break
+                if holding:  # a real machine's time passes: its faults are watched, the tree is not ticked
+                    if not held:  # and its valves are told neutral, not left to the last command's expiry
+                        backend.command(ActuatorCommand(machine_now, np.zeros(4), hold=dt))
+                    held = True
+                    continue
+                held = False
                 ticks += 1
                 tick_start = wall_clock()
                 recorder.tick(ticks, machine_now, dt)
@@ -292,14 +339,23 @@ def run_tree(root: Behaviour, backend: Backend, settings: RunSettings, *,
                 all_faults = backend.faults()
             except Exception:  # noqa: BLE001
                 all_faults = []
-            if tree_faults is not None:
-                all_faults = sorted([*all_faults, *tree_faults()], key=lambda f: f.time)
+            if tree_faults is not None or supervisor_faults:
+                extra = [*(tree_faults() if tree_faults is not None else []), *supervisor_faults]
+                all_faults = sorted([*all_faults, *extra], key=lambda f: f.time)
     return RunOutcome(
         status=status, reason=reason, ticks=ticks, machine_s=machine_now - machine_start,
         wall_s=wall_before + wall_clock() - wall_start, signum=request.signum,
         behaviours=list(recorder.stats.values()), history=recorder.history, history_truncated=recorder.truncated,
         faults=all_faults, stopped_running=[recorder.paths[n.id] for n in stopped], stopped_at=tip, error=error,
         tick_wall_ms=tick_wall_ms)
+
+
+def _supervised_stop(supervisor: Supervisor, backend: Backend, machine_now: float) -> Fault | None:
+    """The supervisor's stop, if it asks for one now: the backend is e-stopped before anything else happens."""
+    stop = supervisor.check(machine_now)
+    if stop is not None:
+        backend.estop(stop.message)
+    return stop
 
 
 def _first_stop(faults: list[Fault], seen: int) -> tuple[Fault | None, int]:

@@ -160,6 +160,23 @@ def test_a_plugin_that_fails_to_import_is_a_warning_not_an_error(tmp_path, regis
     assert "installed but failed to load: ModuleNotFoundError" in warning.message
 
 
+def test_a_planner_that_fails_to_import_while_its_config_loads_is_a_warning(tmp_path, registry):
+    """The loader loads a plugin's Config alone (its config entry point); the planner itself only for what each
+    base location can finish, and one that cannot be imported then is said so where the mission names it."""
+    def broken():
+        raise ModuleNotFoundError("No module named 'earthcut.plugins.planning.nowhere'")
+
+    entry = registry.add("planning", "dfs_astar", loader=broken)
+    entry.config_loader, entry.config_source = (lambda: ExcavationPlanner.Config), "tests:PlannerConfig"
+    m = load_text(tmp_path, QUICK)
+    assert m.plugins["planning"].cls is None and m.finishable is None
+    assert isinstance(m.plugins["planning"].config, ExcavationPlanner.Config)
+    [warning] = [w for w in m.warnings if "dfs_astar" in w.message]
+    assert warning.path == ("plugins", "planning")
+    assert "installed but failed to load: ModuleNotFoundError" in warning.message
+    assert "what the base locations can finish was not checked" in warning.message
+
+
 def test_inline_machine(tmp_path):
     machine = yaml.safe_load((MISSIONS / "machines" / "hx300.yaml").read_text())
     text = QUICK.replace("machine: hx300\n", "machine:\n" + "".join(

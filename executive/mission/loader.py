@@ -31,11 +31,13 @@ from earthcut.model.terrain import HeightMapTerrain, TerrainSpec, UnevenTerrain,
 from earthcut.model.yamlfile import (ConfigError, DataPath, Located, LocatedData,
                                      read_yaml, validate)
 
-from ..registry import PLUGIN_FAMILIES, LoadFailed, Registry, UnknownEntry, default_registry
+from ..registry import PLUGIN_FAMILIES, Entry, LoadFailed, Registry, UnknownEntry, default_registry
 from ..tree.build import plugin_users
 from ..tree.default import default_tree_document
 from ..tree.parse import located_at, parse_tree, prefixed
 from ..tree.spec import NodeSpec
+from ..tree.source import tree_source
+from ..tree.wiring import check_wiring
 from .schema import Mission, PluginChoice, RectangleRoi
 
 #: name under which a default tree is reported (it has no file)
@@ -45,15 +47,42 @@ DEFAULT_TREE_FILE = "<default tree>"
 MAP_EXTENT_FIELDS = {"x_range": "x", "y_range": "y"}
 
 
-@dataclass(frozen=True)
 class Selection:
-    """A plugin or backend chosen by the mission, with its validated config."""
+    """A plugin or backend chosen by the mission, with its validated config.
 
-    family: str
-    name: str
-    config: Any  # the class's Config instance; the raw mapping when the class could not be loaded
-    cls: Any = None  # None when it failed to load
-    load_error: str | None = None
+    ``cls`` is the member's class, imported when first asked for: checking a mission needs
+    only its config (:meth:`Entry.config_model`), so ``earthcut validate`` never imports a
+    solver. It is None when the class fails to load, and ``load_error`` says why.
+    """
+
+    __slots__ = ("family", "name", "config", "_cls", "_load_error", "_entry")
+
+    def __init__(self, family: str, name: str, config: Any, cls: Any = None, load_error: str | None = None, *,
+                 entry: Entry | None = None):
+        self.family, self.name = family, name
+        self.config = config  # the class's Config instance; the raw mapping when its config could not be loaded
+        self._cls, self._load_error = cls, load_error
+        self._entry = entry if cls is None and load_error is None else None  # loads cls on first use
+
+    def _resolve(self) -> None:
+        if self._entry is not None:
+            entry, self._entry = self._entry, None
+            self._cls = entry.try_load()
+            self._load_error = entry.error
+
+    @property
+    def cls(self) -> Any:
+        self._resolve()
+        return self._cls
+
+    @property
+    def load_error(self) -> str | None:
+        self._resolve()
+        return self._load_error
+
+    def __repr__(self) -> str:
+        cls = "not loaded yet" if self._entry is not None else self._cls
+        return f"Selection({self.family!r}, {self.name!r}, {self.config!r}, cls={cls!r})"
 
 
 @dataclass
@@ -173,9 +202,16 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
         from .achievable import check_finishable  # noqa: PLC0415 - asks the planning plugin
 
         planning = plugins["planning"]
-        found, finish = check_finishable(planning.cls(machine, planning.config), spec.target, roi_polygon(spec),
-                                         base_poses(spec), located)
-        errors.extend(found)
+        if planning.cls is not None:  # the planner itself, loaded only now: the other checks need its config alone
+            found, finish = check_finishable(planning.cls(machine, planning.config), spec.target, roi_polygon(spec),
+                                             base_poses(spec), located)
+            errors.extend(found)
+        elif isinstance(planning.config, pydantic.BaseModel):  # its config loaded, the planner not: say so here
+            failed = LoadFailed("planning", planning.name, str(planning.load_error))
+            where = ("plugins", "planning", "name") if _exists(located, ("plugins", "planning", "name")) \
+                else ("plugins", "planning")
+            warnings.append(located.locate(where, message=f"warning: {failed}; what the base locations can finish "
+                                                          f"was not checked"))
     if tree is not None and not errors:
         warnings.extend(_unchosen_plugins(tree, plugins, located, registry))
     if spec.inspection is not None and spec.plugins.inspection is None and is_default:
@@ -272,11 +308,11 @@ def _machine(spec: Mission, located: LocatedData, base_dir: Path, errors: list[L
 # ----------------------------------------------------------------------------- plugins and backend
 
 
-def _validate_config(cls: Any, data: dict[str, Any], path: DataPath, located: LocatedData,
+def _validate_config(model: Any, owner: Any, data: dict[str, Any], path: DataPath, located: LocatedData,
                      errors: list[Located], filled_note: str = "") -> Any:
-    model = getattr(cls, "Config", None)
+    """``data`` validated against the member's Config ``model``; ``owner`` names the member in messages."""
     if not (isinstance(model, type) and issubclass(model, pydantic.BaseModel)):
-        errors.append(located.locate(path, message=f"{cls!r} has no pydantic Config model"))
+        errors.append(located.locate(path, message=f"{owner!r} has no pydantic Config model"))
         return None
     try:
         if _exists(located, path):
@@ -308,18 +344,19 @@ def _plugin(spec: Mission, located: LocatedData, family: str, registry: Registry
     fill = functools.partial(_site_extent, spec, choice.config) if family == "mapping" else None
     selection = _select(family, choice.name, choice.config, name_path, path + ("config",), located, registry,
                         errors, warnings, fill)
-    if family == "mapping" and selection is not None and selection.cls is not None:
+    if family == "mapping" and selection is not None and isinstance(selection.config, pydantic.BaseModel):
         errors.extend(_check_map_extent(spec, located, selection.config, choice.config, path + ("config",)))
     return selection
 
 
-def _site_extent(spec: Mission, given: dict[str, Any], cls: Any) -> dict[str, Any]:
-    """The extent fields of a mapping plugin's config the mission leaves out, from ``site.area``.
+def _site_extent(spec: Mission, given: dict[str, Any], model: Any) -> dict[str, Any]:
+    """The extent fields of a mapping plugin's config (its Config ``model``) the mission leaves out, from
+    ``site.area``.
 
     Why: a map smaller than the site drops every point outside it without a word (a
     mission moved to x = 10..34 m fused 599 of 30,709 points under the old 40 m default).
     """
-    model_fields = getattr(getattr(cls, "Config", None), "model_fields", {})
+    model_fields = getattr(model, "model_fields", {})
     if not all(name in model_fields for name in MAP_EXTENT_FIELDS):
         return {}
     area = spec.site.area
@@ -355,10 +392,11 @@ def _backend(spec: Mission, located: LocatedData, registry: Registry, errors: li
 def _select(family: str, name: str, config: dict[str, Any], name_path: DataPath, config_path: DataPath,
             located: LocatedData, registry: Registry, errors: list[Located], warnings: list[Located],
             fill: Any = None) -> Selection | None:
-    """The chosen class and its validated config; ``fill(cls)`` gives defaults from the mission for what
-    ``config`` leaves out."""
+    """The chosen member and its validated config; ``fill(model)`` gives defaults from the mission for what
+    ``config`` leaves out. Only the member's Config model is loaded (its class comes when first used)."""
     try:
-        cls = registry.load(family, name)
+        entry = registry.entry(family, name)
+        model = entry.config_model()
     except UnknownEntry as exc:
         errors.append(located.locate(name_path, message=str(exc)))
         return None
@@ -366,10 +404,11 @@ def _select(family: str, name: str, config: dict[str, Any], name_path: DataPath,
         unchecked = "; its config section was not checked" if config else ""
         warnings.append(located.locate(name_path, message=f"warning: {exc}{unchecked}"))
         return Selection(family, name, config, None, exc.reason)
-    filled = fill(cls) if fill is not None else {}
-    validated = _validate_config(cls, {**config, **filled}, config_path, located, errors,
+    filled = fill(model) if fill is not None else {}
+    owner = entry.try_load() if entry.loaded else entry.source
+    validated = _validate_config(model, owner, {**config, **filled}, config_path, located, errors,
                                  f" (with {', '.join(filled)} from site.area)" if filled else "")
-    return Selection(family, name, validated, cls) if validated is not None else None
+    return Selection(family, name, validated, entry=entry) if validated is not None else None
 
 
 # ----------------------------------------------------------------------------- tree
@@ -378,9 +417,12 @@ def _select(family: str, name: str, config: dict[str, Any], name_path: DataPath,
 def _tree(spec: Mission, located: LocatedData, registry: Registry,
           errors: list[Located]) -> tuple[NodeSpec | None, bool]:
     is_default = spec.tree is None
-    source = LocatedData(DEFAULT_TREE_FILE, {"tree": default_tree_document(spec)}) if is_default else located
     try:
-        return parse_tree(source, ("tree",), registry), is_default
+        source = LocatedData(DEFAULT_TREE_FILE, {"tree": default_tree_document(spec)}) if is_default \
+            else tree_source(located)  # the tree: section, or the XML file it names
+        tree = parse_tree(source, ("tree",), registry)
+        errors.extend(check_wiring(tree, source, registry))  # every required input written, shared keys agree
+        return tree, is_default
     except ConfigError as exc:
         errors.extend(exc.messages)
         return None, is_default

@@ -266,6 +266,22 @@ class BackendChoice(BaseModel):
 # ----------------------------------------------------------------------------- executive and tree
 
 
+class OperatorStationSettings(_Strict):
+    """The remote all-stop, pause and resume (docs/site-safety.md): UDP datagrams on 127.0.0.1."""
+
+    port: int = Field(0, ge=0, le=65535, description="UDP port on 127.0.0.1 the run listens on (0: any free one; "
+                                                     "the run writes the port it took into operator.json in its "
+                                                     "run folder)")
+    heartbeat: bool = Field(True, description="need a heartbeat from the operator station: the machine does not "
+                                              "move before the first, and stops when one is overdue; false: the "
+                                              "run only takes STOP, PAUSE and RESUME")
+    heartbeat_timeout_s: float = Field(0.5, gt=0, le=10, description="a heartbeat overdue by this much wall time "
+                                                                     "stops the machine [s]")
+    connect_timeout_s: float = Field(30.0, gt=0, le=3600, description="stop the run when no first heartbeat "
+                                                                      "comes within this much wall time of its "
+                                                                      "start [s]")
+
+
 class ExecutiveSettings(_Strict):
     tick_rate_hz: float = Field(10.0, gt=0, le=100, description="tree ticks per second of machine time [Hz]")
     max_duration_s: float = Field(4 * 3600.0, gt=0, description="stop the mission after this much machine time [s]")
@@ -274,6 +290,9 @@ class ExecutiveSettings(_Strict):
                                                       "inspection, and the revisit, is a new round)")
     max_inspections: int = Field(3, ge=1, description="inspections (and re-digs) per visit of a base location before "
                                                       "giving up")
+    operator_station: OperatorStationSettings | None = Field(
+        None, description="listen for an operator station's heartbeat, STOP, PAUSE and RESUME (earthcut stop, "
+                          "pause, resume-run, operator); leave out for none")
 
 
 class Calibration(_Strict):
@@ -287,10 +306,21 @@ class Calibration(_Strict):
 
 
 class TreeSection(_Strict):
-    """A task tree written in the file (see docs/missions.md, 'tree'); checked node by node at load."""
+    """A task tree written in the file, or in a BehaviorTree.CPP XML file (see docs/missions.md, 'tree'); checked
+    node by node at load."""
 
-    root: Any = Field(description="the root node: {NodeType: {name: ..., ...}}")
+    root: Any = Field(None, description="the root node: {NodeType: {name: ..., ...}}")
     subtrees: dict[str, Any] = Field(default_factory=dict, description="named subtrees, referenced by {Subtree: NAME}")
+    file: str | None = Field(None, description="a BehaviorTree.CPP v4 XML tree file, relative to this file, instead "
+                                               "of root and subtrees")
+
+    @model_validator(mode="after")
+    def _root_or_file(self) -> "TreeSection":
+        if self.file is not None and (self.root is not None or self.subtrees):
+            raise ValueError("give either file (an XML tree) or root and subtrees, not both")
+        if self.file is None and self.root is None:
+            raise ValueError("a tree needs its root node (root:), or an XML tree file (file:)")
+        return self
 
 
 # ----------------------------------------------------------------------------- the mission
