@@ -286,8 +286,9 @@ def parse_yaml(text: str, file: str = "<string>", *, allow_empty: bool = True) -
     return located
 
 
-def read_yaml(path: str | Path) -> LocatedData:
-    """Read and parse a YAML file; a missing, unreadable or empty file is a located error too."""
+def read_text(path: str | Path, reads_as: str) -> str:
+    """A configuration file's text (UTF-8, universal newlines); a missing, unreadable, too large or badly encoded
+    file is a located error. ``reads_as`` ends the too-large message ("the most earthcut reads as ...")."""
     path = Path(path)
     try:
         with path.open("rb") as stream:  # no more than the limit: a device such as /dev/zero never ends
@@ -298,7 +299,7 @@ def read_yaml(path: str | Path) -> LocatedData:
         raise ConfigError([Located(str(path), 1, 1, (), f"cannot read file: {exc}")]) from None
     if len(raw) > MAX_FILE_BYTES:
         raise ConfigError([Located(str(path), 1, 1, (), f"the file is larger than {MAX_FILE_BYTES >> 20} MiB, the "
-                                                        f"most earthcut reads as YAML (is it a mission?)")])
+                                                        f"most earthcut reads as {reads_as}")])
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:  # located at the first byte that is not UTF-8
@@ -306,7 +307,12 @@ def read_yaml(path: str | Path) -> LocatedData:
         line, column = _position(before, len(before))
         raise ConfigError([Located(str(path), line, column, (), f"cannot read file: {exc}")]) from None
     # universal newlines, as text mode reads a file
-    return parse_yaml(text.replace("\r\n", "\n").replace("\r", "\n"), str(path), allow_empty=False)
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def read_yaml(path: str | Path) -> LocatedData:
+    """Read and parse a YAML file; a missing, unreadable or empty file is a located error too."""
+    return parse_yaml(read_text(path, "YAML (is it a mission?)"), str(Path(path)), allow_empty=False)
 
 
 def _mark(node: yaml.Node) -> tuple[int, int]:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.parsers import expat
 
-from earthcut.model.yamlfile import MAX_FILE_BYTES, ConfigError, Located
+from earthcut.model.yamlfile import ConfigError, Located, read_text
 
 #: deepest nesting of elements read (the default tree is 20 deep)
 MAX_DEPTH = 100
@@ -99,22 +99,4 @@ def parse_xml(text: str, file: str) -> XmlElement:
 
 def read_xml(path: str | Path) -> XmlElement:
     """Read and parse an XML file; a missing, unreadable, too large or badly encoded file is a located error."""
-    path = Path(path)
-    try:
-        with path.open("rb") as stream:
-            raw = stream.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise ConfigError([Located(str(path), 1, 1, (), "file not found")]) from None
-    except OSError as exc:
-        raise ConfigError([Located(str(path), 1, 1, (), f"cannot read file: {exc}")]) from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ConfigError([Located(str(path), 1, 1, (), f"the file is larger than {MAX_FILE_BYTES >> 20} MiB, "
-                                                        f"the most earthcut reads as a tree")])
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        before = raw[:exc.start].decode("utf-8")
-        line = before.count("\n") + 1
-        raise ConfigError([Located(str(path), line, len(before) - before.rfind("\n"),
-                                   (), f"cannot read file: {exc}")]) from None
-    return parse_xml(text, str(path))
+    return parse_xml(read_text(path, "a tree"), str(Path(path)))
