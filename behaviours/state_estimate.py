@@ -26,7 +26,9 @@ class EstimateState(Leaf):
     summary = "measured joint states -> filtered estimate, every tick"
     #: runs all mission long; after a resume it goes on with the filter it had (``resume_state``)
     restarts_on_resume = True
-    inputs = {"command": Port(keys.MACHINE_COMMAND, "velocities last commanded (4,)")}
+    inputs = {"command": Port(keys.MACHINE_COMMAND, "velocities last commanded (4,); none yet (or a tree with no "
+                                                    "phase leaf): the filter predicts without them",
+                              required=False)}
     outputs = {"estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state")}
 
     def initialise(self) -> None:

@@ -71,3 +71,34 @@ def test_backend_against_the_emulator_in_its_own_process():
         backend.close()
         listener.shutdown()
         emulator.stop()
+
+
+def test_a_client_joins_a_busy_bus():
+    """python-can's socketcand client takes its "< ok >" in one read: frames streaming on the bus must not arrive
+    in the same read (it refused the bus with "Expected '< ok >' got: '< ok >< frame ...'" on a loaded host)."""
+    import threading
+
+    hub = SocketcandHub(port=0).start()
+    sender = can.Bus(interface="socketcand", host=hub.host, port=hub.port, channel="earthcut")
+    msg = Codec().encode("SWING", {"Angle": 12.5, "Rate": -3.0, "Status": 0}, 7)
+    stop = threading.Event()
+
+    def flood():
+        while not stop.is_set():
+            sender.send(msg)
+
+    thread = threading.Thread(target=flood, daemon=True)
+    thread.start()
+    try:
+        for _ in range(10):
+            bus = can.Bus(interface="socketcand", host=hub.host, port=hub.port, channel="earthcut")
+            try:
+                got = bus.recv(2.0)
+                assert got is not None and got.arbitration_id == msg.arbitration_id
+            finally:
+                bus.shutdown()
+    finally:
+        stop.set()
+        thread.join(2.0)
+        sender.shutdown()
+        hub.stop()

@@ -26,11 +26,27 @@ class _Client(socketserver.BaseRequestHandler):
     def setup(self) -> None:
         self.channel: str | None = None
         self.lock = threading.Lock()
+        self.held: list[str] | None = None  # frames kept back just after "< ok >" (see _command's rawmode)
         self.request.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
     def write(self, text: str) -> None:
         with self.lock:
             self.request.sendall(text.encode("ascii"))
+
+    def relay(self, frame: str) -> None:
+        """A frame from another client: sent now, or kept back while the client is still taking its "< ok >"."""
+        with self.lock:
+            if self.held is not None:
+                self.held.append(frame)
+                return
+        self.write(frame)
+
+    def release(self) -> None:
+        """Send the frames kept back, and the rest as they come."""
+        with self.lock:
+            held, self.held = self.held or [], None
+            if held:
+                self.request.sendall("".join(held).encode("ascii"))
 
     def handle(self) -> None:
         self.write("< hi >")
@@ -60,7 +76,16 @@ class _Client(socketserver.BaseRequestHandler):
             self.write("< ok >")
         elif words[0] == "rawmode":
             self.write("< ok >")
+            # python-can's socketcand client reads its "< ok >" with one recv() and compares it whole: frames
+            # written right behind it land in the same read on a loaded host, and the client refuses the bus
+            # (CanError "Expected '< ok >' got: '< ok >< frame ...'"). So the bus's frames from now on are kept
+            # back a moment and then sent, none lost.
+            with self.lock:
+                self.held = []
             self.server.join(self)
+            timer = threading.Timer(JOIN_DELAY_S, self.release)
+            timer.daemon = True
+            timer.start()
         elif words[0] == "send" and len(words) >= 3 and self.channel is not None:
             try:
                 frame_id, length = words[1], int(words[2], 16)
@@ -69,6 +94,10 @@ class _Client(socketserver.BaseRequestHandler):
                 return
             now = time.time()
             self.server.broadcast(self, f"< frame {frame_id} {int(now)}.{int(now % 1 * 1e6):06d} {data} >")
+
+
+#: how long after answering ``< rawmode >`` the frames for a client are kept back [s]
+JOIN_DELAY_S = 0.2
 
 
 class _Server(socketserver.ThreadingTCPServer):
@@ -94,7 +123,7 @@ class _Server(socketserver.ThreadingTCPServer):
             others = [c for c in self._clients if c is not sender and c.channel == sender.channel]
         for client in others:
             try:
-                client.write(text)
+                client.relay(text)
             except OSError:
                 self.leave(client)
 
