@@ -356,7 +356,8 @@ def _construct(node: yaml.Node, path: DataPath, out: LocatedData, loader: yaml.S
 
     PyYAML's constructors raise what Python raises on the text: ``ValueError`` for
     ``2001-13-45`` (a date by its form) or a 5,000-digit integer, ``KeyError`` for
-    ``!!bool maybe``, ``AttributeError`` for ``!!timestamp x``; an unknown tag is a
+    ``!!bool maybe``, ``AttributeError`` for ``!!timestamp x``, ``IndexError`` for an empty ``!!int``
+    (found by the fuzz suite); an unknown tag is a
     ``ConstructorError``.
     """
     try:
@@ -365,7 +366,7 @@ def _construct(node: yaml.Node, path: DataPath, out: LocatedData, loader: yaml.S
         mark = exc.problem_mark or node.start_mark
         problem = exc.problem or "cannot read this value"
         errors.append(Located(out.file, mark.line + 1, mark.column + 1, path, f"YAML error: {problem}"))
-    except (ValueError, TypeError, KeyError, AttributeError, OverflowError) as exc:
+    except (ValueError, TypeError, KeyError, AttributeError, OverflowError, IndexError) as exc:
         line, col = _mark(node)
         tag = node.tag.rsplit(":", 1)[-1] if node.tag.startswith("tag:yaml.org,2002:") else node.tag
         if isinstance(node, yaml.ScalarNode):

@@ -53,7 +53,8 @@ ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"
 SHIPPED = sorted(MISSIONS.glob("*.yaml")) + sorted((MISSIONS / "landscapes").glob("*.yaml"))
 
-#: the longest one load may take [s]: a safety bound (a good file loads in 0.01-0.05 s here)
+#: the most CPU one load may take [s]: a safety bound against hangs (a good file loads in 0.01-0.05 s here, slope45
+#: with the real planner's finishability check in ~1 s; wall time on a host shared with runs reached 2.05 s)
 MAX_LOAD_S = 2.0
 #: the longest the loader may take to refuse an alias bomb [s]
 MAX_BOMB_S = 1.0
@@ -109,13 +110,13 @@ def check_load(path: Path) -> LoadedMission | ConfigError:
         lines: int | None = len(data.decode("utf-8").splitlines())
     except UnicodeDecodeError:
         lines = None
-    start = time.perf_counter()
+    start = time.process_time()  # this process's CPU: a loop that hangs spends it, other processes' load does not
     try:
         answer: LoadedMission | ConfigError = load_mission(path)
     except ConfigError as exc:
         answer = exc
-    elapsed = time.perf_counter() - start
-    assert elapsed < MAX_LOAD_S, f"{path.name} took {elapsed:.2f} s to load"
+    elapsed = time.process_time() - start
+    assert elapsed < MAX_LOAD_S, f"{path.name} took {elapsed:.2f} s of CPU to load"
     if isinstance(answer, ConfigError):
         assert answer.messages, "a ConfigError without a message"
         messages = answer.messages
@@ -530,6 +531,7 @@ ATTACKS = {
     "month 13": ("name: 2001-13-45\n", "month must be in 1..12"),
     "!!bool maybe": ("name: !!bool maybe\n", "bool"),
     "!!int x": ("name: !!int x\n", "int"),
+    "empty !!int": ("name: !!int \n", "int"),  # PyYAML raised IndexError: an internal error before
     "5000 digits": ("name: " + "9" * 5000 + "\n", "more than 4300 digits"),
     "unknown tag": ("name: !foo x\n", "!foo"),
     "merge tag as a value": ("name: !!merge x\n", "merge"),
