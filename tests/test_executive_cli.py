@@ -50,11 +50,13 @@ def test_help_lists_every_command(capsys):
 
 def test_validate_the_example_missions_with_the_installed_entry_points(capsys):
     """What `earthcut validate missions/*.yaml` does on a fresh install (real registry)."""
+    files = sorted(MISSIONS.glob("*.yaml"))
+    assert {f.name for f in files} >= {"quick.yaml", "slope45.yaml", "slope45_finish.yaml"}
     with using(Registry()):
-        rc, out, err = run_cli(capsys, "validate", *map(str, sorted(MISSIONS.glob("*.yaml"))))
+        rc, out, err = run_cli(capsys, "validate", *map(str, files))
     assert rc == 0, err
     assert "Traceback" not in err
-    assert out.count(": ok: mission") == 2
+    assert out.count(": ok: mission") == len(files)
     for line in err.splitlines():  # only warnings, each located
         assert re.match(r"^.+:\d+:\d+: \S+: warning: ", line), line
 
