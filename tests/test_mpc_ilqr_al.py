@@ -63,10 +63,9 @@ def test_entry_point_and_config():
         IlqrAlMpc.Config(penalty_initial=1e6, penalty_max=1e5)
 
 
-def test_backward_pass_step_is_the_banded_kkt_solution(machine):
-    """On a dig-cycle tick with many controls at their bounds, the backward pass's step (its gains
-    rolled out without clipping) is the minimiser of the same LQ model with the same controls held,
-    solved independently as one banded KKT system."""
+def _dig_cycle_lq(machine):
+    """The LQ model of a dig-cycle tick with many controls at their bounds, at a cold start: the plugin, its
+    problem, terms, inputs, DDP, multipliers, penalties and the point they are taken at."""
     plugin = IlqrAlMpc(machine)
     reference, load = scenarios.dig_cycle(1), scenarios.digging_load(1)
     assert plugin.step(0.3, reference.q[0], load(0.3), reference, 0.3, q_rate=np.array([0.1, 0.05, -0.05, 0.1])).ok
@@ -74,11 +73,19 @@ def test_backward_pass_step_is_the_banded_kkt_solution(machine):
     n = problem.steps
     terms = Terms(problem, plugin.builder.outputs, machine.length_min, machine.length_max)
     inputs = ValveInputs(problem)
-    trail = problem.step_lengths - problem.lead
-    ddp = BoxDdp(problem.lead, trail, inputs.gain, inputs.scale)
+    ddp = BoxDdp(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
     lam = (np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS)))
     mu = (np.full((n, INPUT_ROWS), 1e5), np.full((n, STROKE_ROWS), 1e5))
     x = plugin.solver._point(terms, inputs, problem, ilqr_solver.cold_controls(problem, inputs), lam, mu)
+    return plugin, problem, terms, inputs, ddp, lam, mu, x
+
+
+def test_backward_pass_step_is_the_banded_kkt_solution(machine):
+    """On a dig-cycle tick with many controls at their bounds, the backward pass's step (its gains
+    rolled out without clipping) is the minimiser of the same LQ model with the same controls held,
+    solved independently as one banded KKT system."""
+    plugin, problem, terms, inputs, ddp, lam, mu, x = _dig_cycle_lq(machine)
+    n = problem.steps
     quad = terms.quadratic(x, lam, mu)
     policy = ddp.backward(quad, x.w)
     assert policy.clamped.sum() > 50 and policy.expected < 0.0
@@ -90,7 +97,7 @@ def test_backward_pass_step_is_the_banded_kkt_solution(machine):
         y = y @ ddp.step_a[k] + dw @ ddp.step_b[k]
     steps = np.array(steps)
     target = np.where(policy.clamped, policy.gains[:, :, 8], 0.0)
-    du = BandedKkt(n).solve(quad, problem.lead, trail, inputs.gain, inputs.scale, policy.clamped, target)
+    du = BandedKkt(n).solve(quad, problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale, policy.clamped, target)
     assert np.abs(inputs.control_step(du) - steps).max() < 1e-8 * max(1.0, np.abs(steps).max())
 
 
@@ -119,17 +126,8 @@ def test_box_qp_is_the_bounded_least_squares_solution():
 def test_forward_pass_is_the_clipped_rollout(machine):
     """The forward pass (one product a step, the clipping test on floats) rolls the policy out as a plain
     step-by-step rollout with the controls clipped to the box does, for every step length."""
-    plugin = IlqrAlMpc(machine)
-    reference, load = scenarios.dig_cycle(1), scenarios.digging_load(1)
-    assert plugin.step(0.3, reference.q[0], load(0.3), reference, 0.3, q_rate=np.array([0.1, 0.05, -0.05, 0.1])).ok
-    problem = plugin.last_problem
+    plugin, problem, terms, inputs, ddp, lam, mu, x = _dig_cycle_lq(machine)
     n = problem.steps
-    terms = Terms(problem, plugin.builder.outputs, machine.length_min, machine.length_max)
-    inputs = ValveInputs(problem)
-    ddp = BoxDdp(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
-    lam = (np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS)))
-    mu = (np.full((n, INPUT_ROWS), 1e5), np.full((n, STROKE_ROWS), 1e5))
-    x = plugin.solver._point(terms, inputs, problem, ilqr_solver.cold_controls(problem, inputs), lam, mu)
     alphas = ilqr_solver.STEPS
     for damping in (0.0, 10.0):
         policy = ddp.backward(terms.quadratic(x, lam, mu), x.w, damping)

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from earthcut.model.frames import Transform
+from earthcut.model.messages import CameraIntrinsics
 
 FloatArray = NDArray[np.float64]
 
@@ -23,19 +24,11 @@ TOLERANCE = 1e-12  # on the normalised image plane: 1e-9 px at a 1000 px focal l
 
 
 @dataclass(frozen=True)
-class Lens:
-    """Intrinsics of one camera: focal lengths and principal point [px], distortion ``(k1, k2, p1, p2, k3)``."""
+class Lens(CameraIntrinsics):
+    """A camera's pinhole intrinsics (:class:`~earthcut.model.messages.CameraIntrinsics`: focal lengths and principal
+    point [px]) with its distortion ``(k1, k2, p1, p2, k3)``: a raw camera, not a rectified one."""
 
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
     distortion: tuple[float, float, float, float, float] = field(default=(0.0, 0.0, 0.0, 0.0, 0.0))
-
-    def matrix(self) -> FloatArray:
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     def coefficients(self) -> FloatArray:
         return np.asarray(self.distortion, dtype=float)
