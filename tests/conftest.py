@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -23,32 +22,8 @@ QUICK_MISSION = Path(__file__).resolve().parents[1] / "missions" / "quick.yaml"
 
 @pytest.fixture(scope="session")
 def quick_mission_file() -> Path:
-    """missions/quick.yaml itself (a resume checks that the file it was started from is unchanged)."""
+    """missions/quick.yaml itself (the calibration tests calibrate its machine)."""
     return QUICK_MISSION
-
-
-@pytest.fixture(scope="session")
-def quick_run(tmp_path_factory, quick_mission_file) -> dict:
-    """The quick mission run once per test session, seed 0, uninterrupted: its report, ``_out`` its folder.
-
-    Several slow tests judge this one run (the end-to-end checks, the resume's reference), so
-    the suite pays for it once — also when pytest-xdist spreads the tests over processes:
-    the first worker to ask runs it under a file lock, the others read its report.
-    """
-    from filelock import FileLock
-
-    from earthcut.executive.run import run_mission
-
-    shared = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        shared = shared.parent  # the session's folder, above each worker's own
-    out = shared / "quick_run"
-    with FileLock(str(shared / "quick_run.lock")):
-        if not (out / "report.json").is_file():
-            run_mission(quick_mission_file, out=out, seed=0, handle_signals=False, progress_display=False)
-    report = json.loads((out / "report.json").read_text())
-    report["_out"] = str(out)
-    return report
 
 
 def pytest_collection_modifyitems(config, items) -> None:

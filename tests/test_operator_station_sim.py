@@ -5,12 +5,15 @@ the test is the operator station, over real datagrams on the loopback. Once the 
 in the cut (the ``Cut`` phase running), the heartbeat stops (or ``earthcut stop RUN`` is
 sent): the run ends ``stopped`` with the fault's code and reason in report.json, exit
 status 1, and the valves are neutral within 100 ms of machine time of the trigger
-(``neutral_after_ms``, the sim's own figure for the e-stop the runner called).
+(``neutral_after_ms``, the sim's own figure for the e-stop the runner called). And a pause:
+the two-cycle ``missions/benchmarks/short/level_patch.yaml`` paused mid-cut and resumed ends
+as the same mission run without a pause, cycle for cycle and cell for cell.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 from pathlib import Path
@@ -27,10 +30,18 @@ ROOT = Path(__file__).resolve().parents[1]
 pytestmark = [pytest.mark.slow]
 
 
-def mission(tmp: Path, block: str, seconds: float = 120.0) -> Path:
-    text = (ROOT / "missions" / "quick.yaml").read_text()
-    text = text.replace("max_duration_s: 900", f"max_duration_s: {seconds:g}\n  operator_station: {block}")
-    path = tmp / "quick-operator.yaml"
+QUICK = ROOT / "missions" / "quick.yaml"
+#: two dig cycles, no inspection: the pause's mission, run paused and uninterrupted
+LEVEL_PATCH = ROOT / "missions" / "benchmarks" / "short" / "level_patch.yaml"
+
+
+def mission(tmp: Path, block: str | None, seconds: float = 120.0, base: Path = QUICK) -> Path:
+    """``base`` with ``executive.operator_station: block`` (none: left out) and a machine-time limit."""
+    text = base.read_text()
+    station = f"\n  operator_station: {block}" if block else ""
+    text, replaced = re.subn(r"max_duration_s: \d+", f"max_duration_s: {seconds:g}{station}", text)
+    assert replaced == 1
+    path = tmp / f"{base.stem}-operator.yaml"
     path.write_text(text)
     return path
 
@@ -148,34 +159,40 @@ def test_earthcut_stop_stops_the_machine_mid_cut(stopped_from_a_terminal):
 
 @pytest.fixture(scope="module")
 def paused_and_resumed(tmp_path_factory):
-    """The whole quick mission, paused from a terminal mid-cut in its first cycle and resumed after 3 s held."""
+    """A two-cycle mission paused from a terminal mid-cut in its first cycle and resumed after 3 s held; and
+    the same mission uninterrupted."""
     tmp = tmp_path_factory.mktemp("operator_pause")
     with pytest.MonkeyPatch.context() as monkeypatch:
-        run = Run(mission(tmp, "{heartbeat: false}", seconds=900), tmp / "run", monkeypatch)
+        run = Run(mission(tmp, "{heartbeat: false}", seconds=300, base=LEVEL_PATCH), tmp / "run", monkeypatch)
         run.wait_for("Cut")
         asked_in_cut = run.phase_running("Cut")
         assert main(["pause", str(tmp / "run"), "--wait"]) == 0  # returns once the machine holds
         held = [n.name for n in run.roots[0].iterate() if not n.children and n.status.value == "RUNNING"]
         time.sleep(3.0)
         assert main(["resume-run", str(tmp / "run")]) == 0
-        report = run.report(timeout=1800)
-    return run, report, asked_in_cut, held
+        report = run.report(timeout=900)
+    uninterrupted = tmp / "uninterrupted"
+    run_module.run_mission(mission(tmp, None, seconds=300, base=LEVEL_PATCH), out=uninterrupted, seed=0,
+                           handle_signals=False, progress_display=False, run_log=False)
+    reference = json.loads((uninterrupted / "report.json").read_text())
+    reference["_out"] = str(uninterrupted)
+    return run, report, asked_in_cut, held, reference
 
 
-@pytest.mark.xdist_group("quick_run")
-def test_a_paused_and_resumed_mission_ends_as_the_uninterrupted_one(paused_and_resumed, quick_run):
-    run, report, asked_in_cut, held = paused_and_resumed
+def test_a_paused_and_resumed_mission_ends_as_the_uninterrupted_one(paused_and_resumed):
+    run, report, asked_in_cut, held, uninterrupted = paused_and_resumed
+    assert uninterrupted["status"] == "success" and len(uninterrupted["cycles"]["list"]) >= 2
     assert asked_in_cut and run.status == 0 and report["status"] == "success", report["reason"]
     (pause,) = report["operator_station"]["pauses"]
     assert pause["wall_s"] >= 3.0
     first = report["cycles"]["list"][0]
     assert first["end"] <= pause["start_machine_s"] < report["cycles"]["list"][1]["start"]  # after the cycle
     assert set(held) <= {"EstimateState", "UpdateLandscape"}  # no task leaf ran while it held: bucket out of the cut
-    assert abs(report["final_error"]["mean_abs_m"] - quick_run["final_error"]["mean_abs_m"]) <= 0.01
+    assert abs(report["final_error"]["mean_abs_m"] - uninterrupted["final_error"]["mean_abs_m"]) <= 0.01
     # the simulator's world waited with its clock: the run is the uninterrupted one, cycle for cycle
     keys = ("index", "kind", "start", "end", "status")
     assert [{k: c[k] for k in keys} for c in report["cycles"]["list"]] == [{k: c[k] for k in keys}
-                                                                          for c in quick_run["cycles"]["list"]]
+                                                                          for c in uninterrupted["cycles"]["list"]]
     ours = np.load(Path(run.out) / "grids.npz")
-    theirs = np.load(Path(quick_run["_out"]) / "grids.npz")
+    theirs = np.load(Path(uninterrupted["_out"]) / "grids.npz")
     assert np.max(np.abs(ours["true_terrain"] - theirs["true_terrain"])) <= 0.01  # the final landscape, cell by cell, within 1 cm

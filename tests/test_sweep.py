@@ -1,8 +1,9 @@
 """``earthcut sweep``: the sweep file's located errors, expansion, run ids, results, resume, and a real tiny sweep.
 
-Everything but the last test runs without Ray and without simulating: results are made from run
-folders written by hand, and the command is driven through ``InProcessEngine`` with a stand-in
-for ``earthcut run``. The last test (slow) runs three real short runs on a local Ray.
+Everything here runs without Ray and without simulating: results are made from run folders
+written by hand, and the command is driven through ``InProcessEngine`` with a stand-in for
+``earthcut run``. Real sweeps on a local Ray (the smoke benchmark killed and resumed, a broken
+run, a sweep repeated) are in tests/test_sweep_smoke.py.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from earthcut.executive.sweep import command as sweep_command_module
 from earthcut.executive.sweep.command import sweep_command
 from earthcut.executive.sweep.expand import (MISSION_FILE, absolute_files, check_base_missions, combinations, plan,
                                              run_id, runs, set_at, write_missions)
-from earthcut.executive.sweep.results import CSV_FILE, SUMMARY_FILE, row_of, write_results
+from earthcut.executive.sweep.results import CSV_FILE, SUMMARY_FILE, row_of, summary_markdown, write_results
 from earthcut.executive.sweep.runner import RECORD_FILE, REPORT_FILE, InProcessEngine, Job, execute, finished
 from earthcut.executive.sweep.schema import load_sweep
 from earthcut.model.yamlfile import ConfigError
@@ -192,6 +193,33 @@ def test_the_sample_sweep_makes_valid_missions_that_repeat_with_earthcut_run(tmp
         assert f"--seed {entry.run.seed}" in text.splitlines()[1]
 
 
+def test_an_axis_into_a_named_machine_sets_its_value_in_the_machine_inlined(tmp_path):
+    """``machine.hydraulics.pump_flow_lpm``: the run's mission holds the built-in machine's whole file with that
+    one value changed, and loads as a mission with that machine (the pumps' limit is what the MPC is given)."""
+    from earthcut.executive.mission import load_mission
+
+    path = sweep_file(tmp_path, "missions: [QUICK]\naxes:\n  machine.hydraulics.pump_flow_lpm: [160]\n")
+    sweep = load_sweep(path)
+    planned = plan(sweep, runs(sweep))
+    write_missions(sweep, planned, tmp_path / "runs")
+    (entry,) = planned
+    file = tmp_path / "runs" / entry.run.run_id / MISSION_FILE
+    machine = yaml.safe_load(file.read_text())["machine"]
+    shipped = yaml.safe_load((ROOT / "missions" / "machines" / "hx300.yaml").read_text())
+    assert machine["hydraulics"] == {**shipped["hydraulics"], "pump_flow_lpm": 160}
+    assert {k: v for k, v in machine.items() if k != "hydraulics"} == \
+        {k: v for k, v in shipped.items() if k != "hydraulics"}
+    loaded = load_mission(file)
+    assert loaded.machine.hydraulics.pump_flow_max == pytest.approx(2 * 160 / 60000)  # two pumps, m^3/s
+
+
+def test_a_wrong_key_inside_a_named_machine_is_located_at_the_axis(tmp_path):
+    path = sweep_file(tmp_path, "missions: [QUICK]\naxes:\n  machine.hydraulics.pump_flw_lpm: [160]\n")
+    (message,) = messages_of(path, tmp_path / "out")
+    assert message.startswith(f"{path}:{line_of(path, 'pump_flw_lpm')}:3: axes.machine.hydraulics.pump_flw_lpm:")
+    assert "did you mean 'pump_flow_lpm'" in message
+
+
 # ----------------------------------------------------------------------------- results from run folders
 
 
@@ -245,6 +273,36 @@ def test_results_csv_and_summary_from_run_folders(tmp_path):
     assert "| `clay_loam` | 2 | 0 | 0 % | 1 | 8.0 | 8.0 | — |" in summary
     assert "| `0` | 2 | 1 | 50 % | 2 | 5.0 |" in summary  # by seed: no seed spread column
     assert "![final mean error by backend.soil](error_by_backend.soil.png)" in summary
+
+
+def test_the_summary_gives_the_figures_the_sweep_names_by_axis(tmp_path):
+    text = SOILS + "summary_figures: [inspection_median_abs_m, max_power_ratio]\n"
+    sweep = load_sweep(sweep_file(tmp_path, text))
+    found = runs(sweep)
+    out = tmp_path / "out"
+    for run, (power, inspection) in zip(found, [(0.9, 0.004), (1.2, 0.002), (0.5, 0.010), (None, None)]):
+        report = fake_report("success", 0.02)
+        if power is None:
+            report["limits"], report["inspection"] = None, None
+        else:
+            report["limits"]["max_power_ratio"] = power
+            report["inspection"]["list"][0]["against_truth"]["median_abs_m"] = inspection
+        write_run(out / "runs" / run.run_id, report, None)
+    summary = summary_markdown(sweep, [row_of(run, out / "runs" / run.run_id, out) for run in found])
+    assert "| inspection median error [mm]: median / max | peak power / limit: median / max |" in summary
+    # loam: 4 and 2 mm (median 3, max 4), power 0.9 and 1.2; clay loam: one run has neither figure
+    assert "| `loam` | 2 | 2 | 100 % | 2 | 2.0 | 2.0 | 0.0 | 3.0 / 4.0 | 1.050 / 1.200 |" in summary
+    assert "| `clay_loam` | 2 | 2 | 100 % | 2 | 2.0 | 2.0 | 0.0 | 10.0 / 10.0 | 0.500 / 0.500 |" in summary
+    assert "| `1` | 2 | 2 | 100 % | 2 | 2.0 | 2.0 | 2.0 / 2.0 | 1.200 / 1.200 |" in summary
+
+
+def test_a_summary_figure_the_results_do_not_have_is_located(tmp_path):
+    path = sweep_file(tmp_path, SOILS + "summary_figures: [inspection_median, max_power_ratio]\n")
+    with pytest.raises(ConfigError) as caught:
+        load_sweep(path)
+    (message,) = [str(m) for m in caught.value.messages]
+    assert message.startswith(f"{path}:{line_of(path, 'summary_figures')}:") and "summary_figures[0]" in message
+    assert "inspection_median_abs_m" in message  # the figures it could be
 
 
 def test_a_run_not_run_yet_is_missing_in_the_results(tmp_path):
@@ -342,32 +400,3 @@ def test_a_run_the_engine_loses_is_recorded_and_the_sweep_goes_on(tmp_path):
         table = list(csv.DictReader(f))
     assert [r["status"] for r in table] == ["success", "lost", "success"]
     assert "RuntimeError: the node died" in table[1]["reason"]
-
-
-# ----------------------------------------------------------------------------- a real sweep on Ray
-
-
-@pytest.mark.slow
-def test_a_tiny_sweep_on_local_ray_records_every_run(tmp_path):
-    """quick.yaml for 10 s of machine time with two seeds (each ends stopped by its machine-time limit), and
-    a third run whose wall-clock limit of 1 s kills it while it starts: 2 workers, ~30 s on two cores."""
-    pytest.importorskip("ray")
-    path = sweep_file(tmp_path, "name: tiny\nmissions: [QUICK]\ncombine: list\naxes:\n  seed: [0, 1, 2]\n"
-                                "  wall_limit_s: [300, 300, 1]\nmax_duration_s: 10\nrun_log: false\n")
-    out = tmp_path / "out"
-    start = time.perf_counter()
-    rc = main(["sweep", str(path), "--out", str(out), "--workers", "2"])
-    print(f"tiny sweep: {time.perf_counter() - start:.1f} s wall")
-    assert rc == 1  # not every run succeeded
-    with open(out / CSV_FILE) as f:
-        table = list(csv.DictReader(f))
-    assert [r["seed"] for r in table] == ["0", "1", "2"]
-    for row in table[:2]:
-        assert row["status"] in ("stopped", "failure"), row
-        assert float(row["machine_time_s"]) == pytest.approx(10, abs=0.2)
-        assert math.isfinite(float(row["final_mean_abs_m"]))
-        assert (out / row["folder"] / "report.json").is_file() and (out / row["folder"] / "grids.npz").is_file()
-    assert table[2]["status"] == "timeout" and "wall-clock limit of 1 s" in table[2]["reason"]
-    assert (out / SUMMARY_FILE).is_file() and (out / "error_by_seed.png").is_file()
-    mission = yaml.safe_load((out / table[0]["folder"] / MISSION_FILE).read_text())
-    assert mission["executive"]["max_duration_s"] == 10

@@ -20,9 +20,7 @@ from earthcut.executive.run import run_mission
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WALL_FIELDS = {"wall_time_s", "started_at", "timing", "behaviours", "duration", "files", "checkpoint"}
 
-#: on one pytest-xdist worker with the other tests of the session's quick run (tests/conftest.py: quick_run), so
-#: that no worker waits on its lock while another runs it
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("quick_run")]
+pytestmark = [pytest.mark.slow]
 
 
 def _run(tmp_path: Path, name: str, replace: dict[str, str] | None = None, seed: int = 0) -> dict:
@@ -40,8 +38,9 @@ def _run(tmp_path: Path, name: str, replace: dict[str, str] | None = None, seed:
 
 
 @pytest.fixture(scope="module")
-def quick(quick_run):
-    return quick_run  # the session's one uninterrupted quick mission (tests/conftest.py)
+def quick(tmp_path_factory) -> dict:
+    """missions/quick.yaml as shipped, seed 0: its report, ``_out`` its folder."""
+    return _run(tmp_path_factory.mktemp("quick"), "quick")
 
 
 def test_quick_mission_succeeds_within_tolerance_on_the_true_terrain(quick):

@@ -166,10 +166,35 @@ def absolute_files(document: dict[str, Any], base: Path) -> None:
         calibration["file"] = _absolute(calibration["file"], base)
 
 
+def inline_machine(document: dict[str, Any], base: Path) -> None:
+    """A machine named by file or built-in name replaced by that file's document, inline in the mission (which
+    the mission schema takes), so that an axis can set a value inside it (``machine.hydraulics.pump_flow_lpm``)."""
+    from earthcut.executive.mission.loader import builtin_machines  # noqa: PLC0415
+
+    machine = document.get("machine", "hx300")
+    if not isinstance(machine, str):
+        return
+    builtin = builtin_machines()
+    path = builtin[machine] if machine in builtin else Path(_absolute(machine, base))
+    try:
+        inline = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise PathProblem(f"machine {machine!r} could not be read to set a value in it: {exc}") from None
+    if not isinstance(inline, dict):
+        raise PathProblem(f"machine file {path} is not a mapping: no value can be set in it")
+    document["machine"] = inline
+
+
 def mission_document(base: dict[str, Any], run: Run, sweep: LoadedSweep) -> dict[str, Any]:
     """The run's mission: ``base`` (the mission file's data) with the run's values set; :class:`PathProblem`
     where an axis's path leads nowhere (its argument: a list of (axis, what is wrong))."""
     document = copy.deepcopy(base)
+    if any(axis_parts(axis)[:1] == ("machine",) and len(axis_parts(axis)) > 1 for axis, _, _ in run.mission_axes()):
+        try:
+            inline_machine(document, run.mission.parent)
+        except PathProblem as exc:
+            raise PathProblem([(axis, str(exc)) for axis, _, _ in run.mission_axes()
+                               if axis_parts(axis)[:1] == ("machine",)]) from None
     if sweep.spec.max_duration_s is not None:
         set_at(document, ("executive", "max_duration_s"), sweep.spec.max_duration_s)
     problems = []

@@ -22,13 +22,10 @@ import numpy as np
 from earthcut.bench.missions import figures_of
 
 from .expand import Run
+from .figures import DISPLAY, FIGURES
 from .runner import RECORD_FILE, REPORT_FILE, read_json
 from .schema import LoadedSweep, canonical
 
-#: report figures in results.csv, in this order (see earthcut.bench.missions for each one's meaning)
-FIGURES = ("final_mean_abs_m", "final_p95_abs_m", "final_max_abs_m", "final_within", "inspection_median_abs_m",
-           "inspections", "inspections_passed", "cycles", "cycles_normal", "cycles_grading", "machine_time_s",
-           "wall_time_s", "max_power_ratio", "max_flow_ratio", "goal_met")
 CSV_FILE, SUMMARY_FILE = "results.csv", "summary.md"
 NOT_RUN = "missing"
 
@@ -159,6 +156,21 @@ def _cm(value: float) -> str:
     return "—" if not math.isfinite(value) else f"{value * 100:.1f}"
 
 
+def _heading(figure: str) -> str:
+    shown = DISPLAY[figure]
+    return f"{shown.heading}{f' [{shown.unit}]' if shown.unit else ''}: median / max"
+
+
+def _median_max(rows: list[Row], figure: str) -> str:
+    """``median / max`` of a figure over the runs that have it, in its display unit (— where none has it)."""
+    values = np.array([row.figures[figure] for row in rows])
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return "—"
+    shown = DISPLAY[figure]
+    return " / ".join(f"{v * shown.factor:.{shown.digits}f}" for v in (np.median(values), values.max()))
+
+
 def plot_name(axis: str) -> str:
     return f"error_by_{re.sub(r'[^A-Za-z0-9._-]+', '-', axis)}.png"
 
@@ -181,17 +193,23 @@ def summary_markdown(sweep: LoadedSweep, rows: list[Row], plots: dict[str, str] 
               "whose mission succeeded" + ("; seed spread: for each configuration, the largest difference of the "
                                             "final mean error between its seeds, the median over the group's "
                                             "configurations [cm]." if seeds else "."), ""]
+    extra = list(sweep.spec.summary_figures)
+    if extra:
+        lines += ["Also by axis, over the runs that have them: " + "; ".join(
+            f"{DISPLAY[f].heading} (`{f}` in results.csv)" for f in extra) + ".", ""]
     for axis, values in groups(sweep):
         spread = seeds and axis != "seed"
         lines += [f"## {axis}", "",
                   f"| {axis} | runs | success | success rate | with an error | final mean error: median | p95 |"
-                  + (" seed spread |" if spread else ""),
-                  "|---|---|---|---|---|---|---|" + ("---|" if spread else "")]
+                  + (" seed spread |" if spread else "") + "".join(f" {_heading(f)} |" for f in extra),
+                  "|---|---|---|---|---|---|---|" + ("---|" if spread else "") + "---|" * len(extra)]
         for value in values:
-            s = statistics(members(rows, axis, value), sweep, spread)
+            group = members(rows, axis, value)
+            s = statistics(group, sweep, spread)
             rate = "—" if not math.isfinite(s["rate"]) else f"{s['rate'] * 100:.0f} %"
             lines.append(f"| `{value_text(value)}` | {s['runs']} | {s['success']} | {rate} | {s['with_error']} | "
-                         f"{_cm(s['median'])} | {_cm(s['p95'])} |" + (f" {_cm(s['spread'])} |" if spread else ""))
+                         f"{_cm(s['median'])} | {_cm(s['p95'])} |" + (f" {_cm(s['spread'])} |" if spread else "")
+                         + "".join(f" {_median_max(group, f)} |" for f in extra))
         if axis in plots:
             lines += ["", f"![final mean error by {axis}]({plots[axis]})"]
         lines.append("")

@@ -24,6 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from earthcut.model.yamlfile import ConfigError, Located, LocatedData, read_yaml, validate
 
+from .figures import FIGURES
+
 #: axes that set the run rather than its mission: the backend's seed (``earthcut run --seed``) and
 #: the run's wall-clock limit (instead of the sweep's ``wall_limit_s``)
 RUN_SETTINGS: dict[str, Any] = {
@@ -52,6 +54,9 @@ class Sweep(BaseModel):
     max_duration_s: float | None = Field(None, gt=0, description="instead of each mission's executive.max_duration_s "
                                                                  "(machine time) [s]")
     run_log: bool = Field(True, description="write each run's run.mcap (false: earthcut run --no-log)")
+    summary_figures: list[Literal[FIGURES]] = Field(  # type: ignore[valid-type]
+        default_factory=list, description="report figures summary.md also gives by axis (median and max), "
+                                          "beside the final error: e.g. inspection_median_abs_m, max_power_ratio")
 
 
 @dataclass(frozen=True)
