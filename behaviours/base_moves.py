@@ -86,9 +86,9 @@ class MoveBase(Leaf):
 
     summary = "crawler to the next base location, then relocalise by scan registration"
     requires = ("mapping",)
-    inputs = {"target": Port(keys.BASE_LOCATION, "the base location to drive to"),
-              "base_locations": Port(keys.BASE_LOCATIONS, "all base locations, in visiting order"),
-              "scans": Port(keys.LIDAR_SCANS, "the LiDAR scans of this tick (recorded around the move)")}
+    INPUT_PORTS = {"target": Port(keys.BASE_LOCATION, "the base location to drive to"),
+                   "base_locations": Port(keys.BASE_LOCATIONS, "all base locations, in visiting order"),
+                   "scans": Port(keys.LIDAR_SCANS, "the LiDAR scans of this tick (recorded around the move)")}
 
     class Config(LeafConfig):
         position_tolerance: float = Field(0.2, gt=0, description="arrival tolerance [m]")

@@ -66,7 +66,7 @@ class BaseLocationFinished(Leaf):
     """Clear any earlier failure record of the base location being worked (SUCCESS)."""
 
     summary = "note the base location as finished"
-    inputs = _WHERE
+    INPUT_PORTS = _WHERE
 
     def update(self) -> Status:
         index = base_index(self)
@@ -79,7 +79,7 @@ class BaseLocationUnfinished(Leaf):
     """Record why the base location's work failed and let the mission go on (SUCCESS)."""
 
     summary = "record why a base location was left unfinished; go on"
-    inputs = _WHERE
+    INPUT_PORTS = _WHERE
 
     def update(self) -> Status:
         index = base_index(self)
@@ -107,7 +107,7 @@ class FinishedEarlier(Leaf):
 
     condition = True
     summary = "was this base location finished?"
-    inputs = _WHERE
+    INPUT_PORTS = _WHERE
 
     def update(self) -> Status:
         index = base_index(self)

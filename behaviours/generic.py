@@ -73,11 +73,12 @@ class CheckBlackboard(Leaf):
 
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
-        self.blackboard.register_key(key=self.config.key, access=Access.READ)
+        # a key the tree names as a parameter, not a port: registered on the leaf's ports client beside its ports
+        self.blackboard_client.register_key(key=self.config.key, access=Access.READ)
 
     def update(self) -> Status:
         try:
-            actual = self.blackboard.get(self.config.key)
+            actual = self.blackboard_client.get(self.config.key)
         except KeyError:
             self.feedback_message = f"nothing at {self.config.key}"
             return Status.FAILURE
@@ -101,10 +102,11 @@ class SetBlackboard(Leaf):
 
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
-        self.blackboard.register_key(key=self.config.key, access=Access.WRITE)
+        # a key the tree names as a parameter, not a port (as CheckBlackboard's)
+        self.blackboard_client.register_key(key=self.config.key, access=Access.WRITE)
 
     def update(self) -> Status:
-        self.blackboard.set(self.config.key, self.config.value, overwrite=True)
+        self.blackboard_client.set(self.config.key, self.config.value, overwrite=True)
         self.feedback_message = f"{self.config.key} = {self.config.value!r}"
         return Status.SUCCESS
 

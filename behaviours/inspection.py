@@ -76,7 +76,7 @@ class Inspect(Leaf):
 
     summary = "swing sweep, stereo capture, MVS, compare to target"
     requires = ("inspection", "mpc")
-    inputs = {
+    INPUT_PORTS = {
         "target": Port(keys.TARGET, "target landscape"),
         "roi": Port(keys.ROI, "region of interest"),
         "base": Port(keys.BASE_LOCATION, "base location being worked"),
@@ -86,7 +86,7 @@ class Inspect(Leaf):
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
         "scans": Port(keys.LIDAR_SCANS, "LiDAR scans of this tick (recorded for LiDAR-based inspection)"),
     }
-    outputs = {
+    OUTPUT_PORTS = {
         "result": Port(keys.INSPECTION_RESULT, "error statistics of the reconstruction"),
         "elevation": Port(keys.ELEVATION_MAP, "the map with the reconstruction fused in"),
         "command": Port(keys.MACHINE_COMMAND, "velocities commanded this tick"),
@@ -344,7 +344,7 @@ class InspectionPassed(Leaf):
 
     condition = True
     summary = "inspection result meets the pass criteria"
-    inputs = {
+    INPUT_PORTS = {
         "result": Port(keys.INSPECTION_RESULT, "error statistics of the latest inspection"),
         "tolerances": Port(keys.TOLERANCES, "the mission's tolerances"),
     }

@@ -37,7 +37,7 @@ SEEDED = (BASE_LOCATIONS, ROI, TARGET, TOLERANCES, INSPECTION, DUMP_SITE, WORK_S
 
 
 def _types() -> dict[str, Any]:
-    """The data type of each key: a port's declared type where it names the key (Any: not checked)."""
+    """The data type of each key: a port's declared type where it names the key (others: object, any value)."""
     import numpy as np  # noqa: PLC0415
 
     from earthcut.model.dump_area import DumpArea  # noqa: PLC0415

@@ -4,8 +4,9 @@ A leaf is a py_trees behaviour registered by name under the ``earthcut.behaviour
 entry-point group. Its class says, for the tree builder and for people:
 
 * ``Config`` — a pydantic model of the parameters a ``tree:`` section may give it,
-* ``inputs`` / ``outputs`` — its ports: blackboard keys it reads and writes (each may
-  be remapped per leaf),
+* ``INPUT_PORTS`` / ``OUTPUT_PORTS`` — its ports, py_trees' typed ports
+  (:class:`~py_trees.ports.PortsMixin`): each a :class:`Port` with its data type and its
+  default blackboard key, which a tree may remap per leaf,
 * ``requires`` — the plugin slots (``mapping``, ``planning``, ...) it calls,
 * ``issue`` — for a leaf that is declared but not built yet, the issue that builds it.
   Such a leaf (:class:`Unbuilt`) FAILS on its first tick and says why: a tree that
@@ -22,8 +23,8 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import py_trees
-from py_trees.common import Access, Status
-from py_trees.ports import PortInformation
+from py_trees.common import Status
+from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
 from pydantic import BaseModel, ConfigDict
 
 from earthcut.model.messages import Fault, FaultSeverity
@@ -36,18 +37,20 @@ from .plugin_gate import PluginFault, guarded
 @dataclass(frozen=True, init=False)
 class Port(PortInformation):
     """A blackboard key a leaf reads or writes: py_trees' typed port (:class:`~py_trees.ports.PortInformation`:
-    data type, required, description) with ``key``, the default location a tree may remap.
+    data type, required, description, default value) with ``key``, the default location a tree may remap.
 
-    The data type defaults to the key's (:data:`.keys.TYPES`); the tree builder checks that the leaves sharing
-    a key agree on it and that every required input has a writer (:mod:`earthcut.executive.tree.wiring`).
+    The data type defaults to the key's (:data:`.keys.TYPES`; ``object``: any value). py_trees checks it on
+    every read and write; the tree builder checks that the leaves sharing a key agree on it and that every
+    required input has a writer (:mod:`earthcut.executive.tree.wiring`).
     """
 
     key: str = ""
 
-    def __init__(self, key: str, description: str = "", data_type: Any = None, required: bool = True):
+    def __init__(self, key: str, description: str = "", data_type: Any = None, required: bool = True,
+                 default_value: Any = None):
         object.__setattr__(self, "key", key)
-        super().__init__(data_type=keys.TYPES.get(key, Any) if data_type is None else data_type,
-                         required=required, description=description)
+        super().__init__(data_type=keys.TYPES.get(key, object) if data_type is None else data_type,
+                         required=required, description=description, default_value=default_value)
 
 
 class LeafConfig(BaseModel):
@@ -56,12 +59,15 @@ class LeafConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-class Leaf(py_trees.behaviour.Behaviour):
-    """Base class of registered leaves."""
+class Leaf(PortsMixin, py_trees.behaviour.Behaviour):
+    """Base class of registered leaves: a py_trees behaviour with typed ports (:class:`~py_trees.ports.PortsMixin`).
+
+    Each port is wired to a shared blackboard key: its :class:`Port`'s ``key`` unless the tree remaps it.
+    """
 
     Config: ClassVar[type[LeafConfig]] = LeafConfig
-    inputs: ClassVar[Mapping[str, Port]] = {}
-    outputs: ClassVar[Mapping[str, Port]] = {}
+    INPUT_PORTS: ClassVar[dict[str, Port]] = {}  # type: ignore[misc]
+    OUTPUT_PORTS: ClassVar[dict[str, Port]] = {}  # type: ignore[misc]
     requires: ClassVar[tuple[str, ...]] = ()
     #: a check: answers SUCCESS or FAILURE on the tick it starts (shown with a "?")
     condition: ClassVar[bool] = False
@@ -69,23 +75,20 @@ class Leaf(py_trees.behaviour.Behaviour):
     issue: ClassVar[str | None] = None
     summary: ClassVar[str] = ""
 
+    def __init_subclass__(cls, *, register: bool = False, **kwargs: Any) -> None:
+        """Leaves are found by entry point (:mod:`earthcut.executive.registry`), not in py_trees' tag registry."""
+        super().__init_subclass__(register=register, **kwargs)
+
     def __init__(self, name: str | None = None, config: LeafConfig | None = None, *,
                  ports: Mapping[str, str] | None = None, context: MissionContext | None = None,
                  kind: str | None = None):
-        super().__init__(name or self.default_name())
+        super().__init__(name=name or self.default_name(), behaviour_class_name=kind or type(self).__name__)
         self.kind = kind or type(self).__name__
         self.config = config if config is not None else self.Config()
         self.context = context if context is not None else MissionContext()
-        ports = dict(ports or {})
-        unknown = set(ports) - set(self.port_names())
-        if unknown:
-            raise ValueError(f"{self.kind} has no port {', '.join(sorted(unknown))}")
-        self.ports = {port: ports.get(port, spec.key) for port, spec in self.all_ports().items()}
-        self.blackboard = self.attach_blackboard_client(name=self.name)
-        for port in self.inputs:
-            self.blackboard.register_key(key=self.ports[port], access=Access.READ)
-        for port in self.outputs:
-            self.blackboard.register_key(key=self.ports[port], access=Access.WRITE)
+        #: port -> the blackboard key it is wired to (every port: the full table py_trees' setup_ports takes)
+        self.ports = self.port_table(ports)
+        self.setup_ports(port_remappings=dict(self.ports))
 
     @classmethod
     def default_name(cls) -> str:
@@ -93,22 +96,44 @@ class Leaf(py_trees.behaviour.Behaviour):
 
     @classmethod
     def all_ports(cls) -> dict[str, Port]:
-        return {**cls.inputs, **cls.outputs}
+        return {**cls.input_ports(), **cls.output_ports()}  # type: ignore[dict-item]
 
     @classmethod
     def port_names(cls) -> list[str]:
         return list(cls.all_ports())
 
     @classmethod
+    def port_table(cls, ports: Mapping[str, str] | None = None) -> dict[str, str]:
+        """Every port -> its key: the tree's remapping (``ports``) where it gives one, else the port's default key.
+
+        A port py_trees is not told about would get a private key of the node's own; earthcut's leaves meet at
+        the shared keys, so the table always names every port.
+        """
+        ports = dict(ports or {})
+        unknown = set(ports) - set(cls.port_names())
+        if unknown:
+            raise ValueError(f"{cls.__name__} has no port {', '.join(sorted(unknown))}")
+        return {port: ports.get(port, spec.key) for port, spec in cls.all_ports().items()}
+
+    @classmethod
     def built(cls) -> bool:
         return cls.issue is None
 
     def read(self, port: str) -> Any:
-        """The value at an input port (KeyError if nothing was written there yet)."""
-        return self.blackboard.get(self.ports[port])
+        """:meth:`get_input` (type-checked), with a leaf's own "nothing there": KeyError where nothing was written
+        and the port declares no default, None where None was (the seeded inspection settings, a cleared result)."""
+        try:
+            return self.get_input(port)
+        except NoDataAvailable as missing:
+            raise KeyError(str(missing)) from missing
+        except NotImplementedError:  # py_trees does not take a None value (yet)
+            if self.blackboard_client.get(port) is None:
+                return None
+            raise
 
     def write(self, port: str, value: Any) -> None:
-        self.blackboard.set(self.ports[port], value, overwrite=True)
+        """:meth:`_set_output` (type-checked)."""
+        self._set_output(port, value)
 
     # ---------------------------------------------------------------- plugins
 

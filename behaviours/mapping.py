@@ -49,7 +49,7 @@ class UpdateLandscape(Leaf):
     #: what :meth:`resume_state` keeps: the scans and configurations since the last update, and when the next is due
     RESUMED = ("_scans", "_swept", "_scan_times", "_next_update", "_driving", "updates")
     requires = ("mapping",)
-    outputs = {
+    OUTPUT_PORTS = {
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate with variances"),
         "scan_times": Port(keys.LAST_SCAN_TIME, "newest scan time per LiDAR [s]"),
         "scans": Port(keys.LIDAR_SCANS, "the scans that arrived this tick (for leaves that record them)"),
@@ -131,7 +131,7 @@ class _MapCondition(Leaf):
 
     condition = True
     requires = ("mapping",)
-    inputs = {
+    INPUT_PORTS = {
         "target": Port(keys.TARGET, "target landscape"),
         "roi": Port(keys.ROI, "region of interest polygon"),
         "shares": Port(keys.WORK_SHARES, "each base location's share of the ROI"),

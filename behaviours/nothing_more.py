@@ -82,8 +82,8 @@ class NothingMoreToDig(Leaf):
 
     summary = "the planner can do no more in this share"
     condition = True
-    inputs = {"shares": Port(keys.WORK_SHARES, "each base location's share of the ROI"),
-              "base": Port(keys.BASE_LOCATION, "base location being worked")}
+    INPUT_PORTS = {"shares": Port(keys.WORK_SHARES, "each base location's share of the ROI"),
+                   "base": Port(keys.BASE_LOCATION, "base location being worked")}
 
     def update(self) -> Status:
         share = current_share(self)

@@ -53,11 +53,11 @@ class TrackPhase(Leaf):
 
     phase: ClassVar[str] = ""
     requires = ("mpc",)
-    inputs = {
+    INPUT_PORTS = {
         "plan": Port(keys.CYCLE_PLAN, "the cycle plan (PlanCycle's)"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
     }
-    outputs = {"command": Port(keys.MACHINE_COMMAND, "velocities commanded this tick")}
+    OUTPUT_PORTS = {"command": Port(keys.MACHINE_COMMAND, "velocities commanded this tick")}
 
     class Config(LeafConfig):
         swing_tolerance: degrees(gt=0, le=30) = Field(3.0, description="swing within this of the phase's end [deg]")
@@ -150,8 +150,11 @@ class Cut(TrackPhase):
 
     phase = "cut"
     summary = "phase 2: the cut or grading pass (MPC); hard ground stops it and raises the target there"
-    inputs = {**TrackPhase.inputs, "target": Port(keys.TARGET, "target landscape")}
-    outputs = {**TrackPhase.outputs, "target": Port(keys.TARGET, "the target, raised over hard ground found")}
+    INPUT_PORTS = {**TrackPhase.INPUT_PORTS, "target": Port(keys.TARGET, "target landscape")}
+    # read and written: two ports (py_trees' ports are inputs or outputs) on the one key; a tree remaps both
+    OUTPUT_PORTS = {**TrackPhase.OUTPUT_PORTS,
+                    "raised_target": Port(keys.TARGET, "the target, raised over hard ground found (where `target` "
+                                                       "is read: remap both together)")}
 
     class Config(TrackPhase.Config):
         stall_pressure: float = Field(0.95, gt=0.5, le=1.0,
@@ -205,7 +208,7 @@ class Cut(TrackPhase):
         """Hard ground found at ``edge``: the spot recorded, the target raised over it, the cut failed."""
         spot = HardSpot(float(edge[0]), float(edge[1]), float(edge[2]), self.config.hard_radius, state.time,
                         self.context.log.base_index)
-        self.write("target", FlooredTarget.over(self.read("target")).with_spot(spot))
+        self.write("raised_target", FlooredTarget.over(self.read("target")).with_spot(spot))
         self.context.log.hard_spots.append(spot)
         return self._finish(Status.FAILURE, TaskError.HARD_GROUND,
                             f"{why}: hard ground; the target is raised to {spot.z:.2f} m within {spot.radius:.2f} m "

@@ -98,7 +98,7 @@ class PlanCycle(Leaf):
 
     summary = "choose a plane of the share, plan the cycle's five phases"
     requires = ("planning",)
-    inputs = {
+    INPUT_PORTS = {
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate"),
         "target": Port(keys.TARGET, "target landscape"),
         "base": Port(keys.BASE_LOCATION, "base location being worked"),
@@ -107,7 +107,7 @@ class PlanCycle(Leaf):
         "tolerances": Port(keys.TOLERANCES, "the mission's tolerances"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
     }
-    outputs = {
+    OUTPUT_PORTS = {
         "plan": Port(keys.CYCLE_PLAN, "the cycle plan the phase nodes track"),
         "command": Port(keys.MACHINE_COMMAND, "velocities commanded (zero: holding while planning)"),
     }

@@ -78,8 +78,8 @@ class CalibrationLoaded(Leaf):
 
     condition = True
     summary = "sensor extrinsics from a calibration file, or nominal where allowed"
-    inputs = {"calibration": Port(keys.CALIBRATION, "the mission's calibration section")}
-    outputs = {"source": Port(keys.CALIBRATION_SOURCE, "where the extrinsics came from")}
+    INPUT_PORTS = {"calibration": Port(keys.CALIBRATION, "the mission's calibration section")}
+    OUTPUT_PORTS = {"source": Port(keys.CALIBRATION_SOURCE, "where the extrinsics came from")}
 
     SENSORS = ("cabin_lidar", "boom_lidar", "stereo_camera")
 
@@ -150,7 +150,7 @@ class TargetReachable(Leaf):
 
     condition = True
     summary = "ROI outline within reach at target height"
-    inputs = {
+    INPUT_PORTS = {
         "roi": Port(keys.ROI, "region of interest polygon (N, 2) [m]"),
         "base_locations": Port(keys.BASE_LOCATIONS, "base locations to work from"),
         "target": Port(keys.TARGET, "target landscape"),

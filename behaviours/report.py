@@ -22,12 +22,12 @@ class Report(Leaf):
 
     summary = "final map error against the target over the ROI"
     requires = ("mapping",)
-    inputs = {
+    INPUT_PORTS = {
         "target": Port(keys.TARGET, "target landscape"),
         "roi": Port(keys.ROI, "region of interest polygon"),
         "tolerances": Port(keys.TOLERANCES, "the mission's tolerances"),
     }
-    outputs = {"final_map_error": Port(keys.FINAL_MAP_ERROR, "the map's error statistics over the ROI")}
+    OUTPUT_PORTS = {"final_map_error": Port(keys.FINAL_MAP_ERROR, "the map's error statistics over the ROI")}
 
     class Config(LeafConfig):
         tolerance: float | None = Field(None, gt=0, description="[m]; default: the mission's tolerances.final")

@@ -65,7 +65,7 @@ class SensorsFresh(Leaf):
 
     condition = True
     summary = "LiDAR scans are recent"
-    inputs = {"scan_times": Port(keys.LAST_SCAN_TIME, "newest scan time per LiDAR [s]")}
+    INPUT_PORTS = {"scan_times": Port(keys.LAST_SCAN_TIME, "newest scan time per LiDAR [s]")}
 
     class Config(LeafConfig):
         max_age: float = Field(0.5, gt=0, description="oldest acceptable scan [s]")

@@ -24,7 +24,7 @@ def measured_state(leaf: Leaf) -> MachineState:
 def estimated_state(leaf: Leaf) -> MachineState:
     """The filtered machine state if the estimator has written one this tick, else the measured one."""
     backend = leaf.context.require_backend()
-    if "estimate" in leaf.ports:
+    if "estimate" in leaf.input_ports():
         try:
             estimate = leaf.read("estimate")
         except KeyError:

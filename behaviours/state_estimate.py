@@ -26,10 +26,10 @@ class EstimateState(Leaf):
     summary = "measured joint states -> filtered estimate, every tick"
     #: runs all mission long; after a resume it goes on with the filter it had (``resume_state``)
     restarts_on_resume = True
-    inputs = {"command": Port(keys.MACHINE_COMMAND, "velocities last commanded (4,); none yet (or a tree with no "
-                                                    "phase leaf): the filter predicts without them",
-                              required=False)}
-    outputs = {"estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state")}
+    INPUT_PORTS = {"command": Port(keys.MACHINE_COMMAND, "velocities last commanded (4,); none yet (or a tree with "
+                                                         "no phase leaf): the filter predicts without them",
+                                   required=False)}
+    OUTPUT_PORTS = {"estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state")}
 
     def initialise(self) -> None:
         resumed = self.__dict__.pop("_resumed", None)

@@ -53,13 +53,13 @@ class MapCoversRoi(Leaf):
 
     summary = "wait until the map has seen the first work; swing aside to survey if the arm hides it"
     requires = ("mapping", "mpc")
-    inputs = {
+    INPUT_PORTS = {
         "roi": Port(keys.ROI, "region of interest polygon"),
         "shares": Port(keys.WORK_SHARES, "each base location's share of the ROI (optional)"),
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate (clearance of the survey's arc)"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
     }
-    outputs = {"command": Port(keys.MACHINE_COMMAND, "velocities commanded this tick")}
+    OUTPUT_PORTS = {"command": Port(keys.MACHINE_COMMAND, "velocities commanded this tick")}
 
     class Config(LeafConfig):
         min_coverage: float = Field(0.95, gt=0, le=1, description="share of the first work's cells the map must "

@@ -30,7 +30,7 @@ class WithinWorkspace(Leaf):
 
     condition = True
     summary = "strokes kept, boom, stick and house above the mapped ground"
-    inputs = {
+    INPUT_PORTS = {
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
     }

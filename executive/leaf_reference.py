@@ -123,8 +123,8 @@ def describe(name: str, cls: type, neighbours: dict[str, type] | None = None) ->
     lifecycle = _lifecycle(own)
     if lifecycle is None and _owned(_first_line(module_doc), name, cls, neighbours):
         lifecycle = _lifecycle(module_doc)
-    ports = tuple([PortInfo(p, spec.key, "read", spec.description) for p, spec in cls.inputs.items()]
-                  + [PortInfo(p, spec.key, "write", spec.description) for p, spec in cls.outputs.items()])
+    ports = tuple([PortInfo(p, spec.key, "read", spec.description) for p, spec in cls.input_ports().items()]
+                  + [PortInfo(p, spec.key, "write", spec.description) for p, spec in cls.output_ports().items()])
     return LeafInfo(name=name, module=cls.__module__, cls=cls.__qualname__, summary=cls.summary,
                     condition=bool(cls.condition), built=cls.built(), issue=cls.issue,
                     requires=tuple(cls.requires), description=own, ports=ports,

@@ -119,14 +119,15 @@ class Survey(Unbuilt):
 class Recorder(Leaf):
     """RUNNING for ``ticks`` ticks (-1: for ever), then SUCCESS; logs initialise/terminate calls."""
 
-    log: ClassVar[list[tuple[str, str, str]]] = []
+    #: (what, name, status) of each initialise and terminate (not ``log``: that is PortsMixin's logging method)
+    calls: ClassVar[list[tuple[str, str, str]]] = []
 
     class Config(LeafConfig):
         ticks: int = -1
 
     def initialise(self) -> None:
         self.count = 0
-        Recorder.log.append(("initialise", self.name, ""))
+        Recorder.calls.append(("initialise", self.name, ""))
 
     def update(self) -> Status:
         self.count += 1
@@ -136,11 +137,11 @@ class Recorder(Leaf):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        Recorder.log.append(("terminate", self.name, new_status.value))
+        Recorder.calls.append(("terminate", self.name, new_status.value))
 
     @classmethod
     def terminated(cls, status: str = "INVALID") -> list[str]:
-        return [name for what, name, s in cls.log if what == "terminate" and s == status]
+        return [name for what, name, s in cls.calls if what == "terminate" and s == status]
 
 
 class SignalSelf(Leaf):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from shipped_missions import shipped_missions
 
 from earthcut.executive.mission import load_mission
 from earthcut.executive.schemas import mission_schema, schema_json
@@ -18,7 +19,7 @@ from earthcut.executive.tree import build_tree, tree_document
 jsonschema = pytest.importorskip("jsonschema")
 
 ROOT = Path(__file__).resolve().parents[1]
-MISSIONS = sorted(p for p in (ROOT / "missions").rglob("*.yaml") if not {"machines", "sweeps"} & set(p.parts))
+MISSIONS = shipped_missions()
 QUICK = yaml.safe_load((ROOT / "missions" / "quick.yaml").read_text())
 
 

@@ -23,7 +23,7 @@ COMMANDS = ["validate", "schema", "tree", "plugins", "run", "emulate", "bench", 
 @pytest.fixture(autouse=True)
 def clean():
     py_trees.blackboard.Blackboard.storage.clear()
-    Recorder.log.clear()
+    Recorder.calls.clear()
     FakeBackend.instances.clear()
 
 

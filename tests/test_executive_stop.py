@@ -54,7 +54,7 @@ tree:
 @pytest.fixture(autouse=True)
 def registry():
     py_trees.blackboard.Blackboard.storage.clear()
-    Recorder.log.clear()
+    Recorder.calls.clear()
     FakeBackend.instances.clear()
     with using(fake_registry()) as reg:
         yield reg

@@ -29,7 +29,7 @@ MISSIONS = ROOT / "missions"
 @pytest.fixture(autouse=True)
 def registry():
     py_trees.blackboard.Blackboard.storage.clear()
-    Recorder.log.clear()
+    Recorder.calls.clear()
     with using(fake_registry()) as reg:
         yield reg
 
@@ -193,7 +193,7 @@ tree:
     board.set("/demo/near", False)  # e.g. a micro-landslip
     root.tick_once()
     root.tick_once()  # TipGrade done; next cycle goes back to normal digging
-    starts = [name for what, name, _ in Recorder.log if what == "initialise"]
+    starts = [name for what, name, _ in Recorder.calls if what == "initialise"]
     assert starts == ["NormalDig", "TipGrade", "NormalDig"]
 
 

@@ -41,8 +41,8 @@ def test_every_registered_leaf_appears_with_its_ports_and_parameters(installed, 
         cls = registry.load("behaviours", name)
         leaf = listed[name]
         ports = {p["name"]: (p["key"], p["access"]) for p in leaf["ports"]}
-        assert ports == {**{p: (s.key, "read") for p, s in cls.inputs.items()},
-                         **{p: (s.key, "write") for p, s in cls.outputs.items()}}
+        assert ports == {**{p: (s.key, "read") for p, s in cls.input_ports().items()},
+                         **{p: (s.key, "write") for p, s in cls.output_ports().items()}}
         assert [p["name"] for p in leaf["parameters"]] == list(cls.Config.model_fields)
         assert leaf["requires"] == list(cls.requires) and leaf["summary"] == cls.summary
         assert f"### {name}\n" in markdown
@@ -94,7 +94,7 @@ def test_a_leaf_without_table_shows_its_summary_and_docstring():
         summary = "probe the ground"
         condition = True
         requires = ("mapping",)
-        inputs = {"elevation": Port("/map/elevation", "current map")}
+        INPUT_PORTS = {"elevation": Port("/map/elevation", "current map")}
 
         class Config(LeafConfig):
             depth: float = 0.5

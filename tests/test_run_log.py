@@ -163,7 +163,7 @@ tree:
 @pytest.fixture
 def fakes():
     py_trees.blackboard.Blackboard.storage.clear()
-    Recorder.log.clear()
+    Recorder.calls.clear()
     FakeBackend.instances.clear()
     with using(fake_registry()) as registry:
         yield registry

@@ -9,6 +9,7 @@ import py_trees
 import pytest
 
 from executive_fakes import fake_registry
+from shipped_missions import shipped_missions
 
 from earthcut.executive.cli import main
 from earthcut.executive.mission import load_mission
@@ -24,7 +25,7 @@ from earthcut.model.yamlfile import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"
-SHIPPED = sorted(p for p in MISSIONS.rglob("*.yaml") if p.parent.name not in ("machines", "sweeps"))
+SHIPPED = shipped_missions()
 
 
 @pytest.fixture(autouse=True)

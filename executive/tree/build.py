@@ -75,7 +75,9 @@ def _build(spec: NodeSpec, context: MissionContext, registry: Registry, built: B
         node = NODE_TYPES[spec.kind].build(spec.name, spec.params, children, conditions, context)
     else:
         cls = registry.load("behaviours", spec.kind)
-        node = cls(name=spec.name, config=spec.config, ports=spec.ports, context=context, kind=spec.kind)
+        # every port -> its key (py_trees would give an unnamed port a private key): the shared default or the remap
+        node = cls(name=spec.name, config=spec.config, ports=cls.port_table(spec.ports), context=context,
+                   kind=spec.kind)
         built.leaves.append(node)
         if not cls.built():
             built.unbuilt.append(UnbuiltLeaf(spec.kind, spec.name, cls.issue or "", spec.where))

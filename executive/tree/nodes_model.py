@@ -76,8 +76,7 @@ def tree_nodes_model(registry: Registry | None = None) -> ET.Element:
 
 def _port_type(cls: Any, port: str) -> str:
     """The declared data type of a leaf's port, by name (``Any`` where it declares none)."""
-    spec = cls.all_ports().get(port)
-    data_type = getattr(spec, "data_type", Any)
-    if data_type is Any:
+    data_type = cls.get_port_type(port)
+    if data_type in (Any, object):  # a port that takes any value
         return "Any"
     return getattr(data_type, "__name__", None) or str(data_type).replace("typing.", "")

@@ -1,7 +1,8 @@
 """The tree's data flow checked before anything runs: every required input has a writer, shared keys agree.
 
 A leaf's ports (py_trees' typed :class:`~py_trees.ports.PortInformation`, with earthcut's
-default key) name blackboard keys. Before a backend starts, each key a leaf reads on a
+default key) name blackboard keys: the default or the tree's remapping (``Leaf.port_table``, the
+table the built leaf's py_trees ``setup_ports`` takes). Before a backend starts, each key a leaf reads on a
 required input must be written by something: another leaf's output, a ForEach's
 ``target``, a SetBlackboard's ``key``, or the executive's seed (:data:`keys.SEEDED`).
 And the leaves that share a key must agree on its data type. Each mistake is located at
@@ -18,6 +19,10 @@ from earthcut.model.yamlfile import Located, LocatedData
 
 from ..registry import Registry
 from .spec import NodeSpec
+
+
+#: a port's data type that takes any value (``object``, a Port's default) and a use with none (ForEach's keys)
+UNTYPED = (object, Any)
 
 
 @dataclass(frozen=True)
@@ -50,11 +55,10 @@ def _uses(tree: NodeSpec, registry: Registry) -> tuple[dict[str, list[_Use]], di
         cls = registry.load("behaviours", node.kind)
         if node.kind == "SetBlackboard":
             writers.setdefault(node.config.key, []).append(_Use(node, "", Any, False))
-        for table, ports in ((readers, cls.inputs), (writers, cls.outputs)):
+        wired = cls.port_table(node.ports)  # the keys py_trees' setup_ports wires the built leaf's ports to
+        for table, ports in ((readers, cls.input_ports()), (writers, cls.output_ports())):
             for port, spec in ports.items():
-                key = node.ports.get(port, spec.key)
-                data_type = getattr(spec, "data_type", Any)
-                table.setdefault(key, []).append(_Use(node, port, data_type, getattr(spec, "required", True)))
+                table.setdefault(wired[port], []).append(_Use(node, port, spec.data_type, spec.required))
     return readers, writers
 
 
@@ -73,7 +77,7 @@ def check_wiring(tree: NodeSpec, source: LocatedData, registry: Registry,
                     f"or SetBlackboard) and the executive does not seed; remap the port to a key that is written, "
                     f"or add the leaf that writes it")))
     for key in sorted(set(readers) | set(writers)):
-        typed = [use for use in (*writers.get(key, []), *readers.get(key, [])) if use.data_type is not Any]
+        typed = [use for use in (*writers.get(key, []), *readers.get(key, [])) if use.data_type not in UNTYPED]
         for use in typed[1:]:
             if use.data_type != typed[0].data_type:
                 messages.append(source.locate(use.node.path, message=(
