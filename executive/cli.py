@@ -142,6 +142,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--address", metavar="ADDR", help="the Ray cluster to run on (default: start Ray here)")
     p.add_argument("--workers", type=whole(1), metavar="N", help="at most N runs at a time (default: one per core)")
     p.add_argument("--resume", action="store_true", help="skip the runs whose folder holds a finished report")
+    p.add_argument("--into", metavar="DOC", help="also write the summary into this markdown document, as this "
+                                                 "sweep's block (replaced each time; docs/results.md's tables)")
 
     p = sub.add_parser("bench", help="run the benchmarks under bench/ and print their figures")
     p.add_argument("names", nargs="*", metavar="NAME", help="benchmark modules (default: all)")
@@ -395,7 +397,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep.command import sweep_command  # noqa: PLC0415 - Ray only for this command
 
-    return sweep_command(args.sweep, args.out, address=args.address, workers=args.workers, resume=args.resume)
+    return sweep_command(args.sweep, args.out, address=args.address, workers=args.workers, resume=args.resume,
+                         into=args.into)
 
 
 # ----------------------------------------------------------------------------- emulate

@@ -23,7 +23,7 @@ from earthcut.model.terrain import heights
 MISSION = Path(__file__).resolve().parents[1] / "missions" / "faults" / "bedrock.yaml"
 BEDROCK_DEPTH = 0.35  # as the mission's backend section says
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(wall_s=130)
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ import yaml
 from earthcut.backends.sim.monitor import (FAULT_ANGLE_FROZEN, FAULT_CRAWLER_STUCK, FAULT_LIDAR_STALE,
                                            FAULT_PRESSURE_LOST, FAULT_VALVE_NO_RESPONSE, FAULT_VALVE_RUNAWAY)
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(wall_s=60)
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 AT = 20.0  # s: the bucket is in the ground, cutting

@@ -18,7 +18,7 @@ from earthcut.executive.run import run_mission
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(wall_s=60)
 
 
 @pytest.fixture(scope="module")

@@ -176,7 +176,7 @@ def quick_run(tmp_path_factory):
     return mission, report
 
 
-@pytest.mark.slow
+@pytest.mark.slow(wall_s=290)  # the flat landscape mission, 7-9 dig cycles and an inspection
 def test_the_quick_mission_succeeds_on_the_true_terrain(quick_run):
     _, report = quick_run
     assert report["status"] == "success", (report.get("reason"), report.get("stopped_at"))

@@ -27,7 +27,7 @@ from earthcut.executive.operator_station import FILE_NAME, Kind, OperatorSender,
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytestmark = [pytest.mark.slow]
+pytestmark = [pytest.mark.slow(wall_s=100)]
 
 
 QUICK = ROOT / "missions" / "quick.yaml"

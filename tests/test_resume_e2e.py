@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 MISSION = ROOT / "missions" / "benchmarks" / "short" / "level_patch_inspected.yaml"
 
-pytestmark = [pytest.mark.slow]
+pytestmark = [pytest.mark.slow(wall_s=100)]
 
 
 def _kill_mid_cycle(mission: Path, out: Path, timeout_s: float = 600.0) -> float:

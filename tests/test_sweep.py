@@ -400,3 +400,35 @@ def test_a_run_the_engine_loses_is_recorded_and_the_sweep_goes_on(tmp_path):
         table = list(csv.DictReader(f))
     assert [r["status"] for r in table] == ["success", "lost", "success"]
     assert "RuntimeError: the node died" in table[1]["reason"]
+
+
+def test_the_summary_goes_into_a_document_as_the_sweeps_block_replaced_each_time(tmp_path, capsys):
+    path = sweep_file(tmp_path, SOILS, name="soils.yaml")
+    doc = tmp_path / "results.md"
+    doc.write_text("# Results\n\nBefore.\n\n## Later section\n\nAfter.\n")
+    assert sweep_command(path, tmp_path / "out", engine=InProcessEngine(stand_in), live=False, into=doc) == 0
+    first = doc.read_text()
+    assert first.startswith("# Results\n\nBefore.\n\n## Later section\n\nAfter.\n")  # appended, nothing lost
+    assert first.count("<!-- begin earthcut sweep soils:") == 1 and first.count("<!-- end earthcut sweep soils -->") == 1
+    block = first.split("<!-- begin earthcut sweep soils:")[1]
+    assert "#### Sweep soils" in block and "##### backend.soil" in block  # under the document's headings
+    assert "![" not in block  # the plots stay in the sweep's folder
+    assert f"`earthcut sweep {path} --into {doc}`" in block
+    assert "| `loam` | 2 | 2 | 100 % | 2 | 1.5 | 1.9 | 1.0 |" in block  # stand-in errors 1 and 2 cm: p95 1.95
+    # moved by hand into the middle of the document, then made again from the finished runs: replaced in place
+    top, rest = first.split("<!-- begin earthcut sweep soils:")
+    moved = top.replace("## Later section", "<!-- begin earthcut sweep soils:" + rest.rstrip("\n") + "\n\n## Later section")
+    doc.write_text(moved.replace("| `loam` | 2 | 2 | 100 % |", "| `loam` | 9 | 9 | 100 % |"))
+    assert sweep_command(path, tmp_path / "out", engine=InProcessEngine(stand_in), live=False, resume=True,
+                         into=doc) == 0
+    again = doc.read_text()
+    assert again.count("<!-- begin earthcut sweep soils:") == 1 and "| `loam` | 9 |" not in again
+    assert again.index("<!-- end earthcut sweep soils -->") < again.index("## Later section")
+    assert again.rstrip().endswith("After.")
+
+
+def test_into_a_document_that_is_not_there_is_refused_before_anything_runs(tmp_path, capsys):
+    path = sweep_file(tmp_path, SOILS)
+    engine = InProcessEngine(stand_in)
+    assert sweep_command(path, tmp_path / "out", engine=engine, live=False, into=tmp_path / "nowhere.md") == 2
+    assert not engine.submitted and "--into" in capsys.readouterr().err

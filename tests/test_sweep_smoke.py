@@ -35,7 +35,7 @@ QUICK = ROOT / "missions" / "quick.yaml"
 BROKEN_PLUGIN = Path(__file__).resolve().parent / "data" / "broken_plugin"
 WALL_COLUMNS = {"wall_time_s", "run_wall_s"}
 
-pytestmark = [pytest.mark.slow]
+pytestmark = [pytest.mark.slow(wall_s=200)]  # the smoke benchmark killed and resumed, a tiny sweep twice
 
 
 def start_sweep(sweep: Path, out: Path, *extra: str, plugins: Path | None = None) -> subprocess.Popen:

@@ -20,7 +20,7 @@ from earthcut.executive.run import run_mission
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WALL_FIELDS = {"wall_time_s", "started_at", "timing", "behaviours", "duration", "files", "checkpoint"}
 
-pytestmark = [pytest.mark.slow]
+pytestmark = [pytest.mark.slow(wall_s=250)]  # the quick mission, two short runs, two on weak pumps
 
 
 def _run(tmp_path: Path, name: str, replace: dict[str, str] | None = None, seed: int = 0) -> dict:

@@ -55,10 +55,15 @@ def _stop_on_sigterm() -> Any:
 
 def sweep_command(path: str | Path, out: str | Path | None = None, *, address: str | None = None,
                   workers: int | None = None, resume: bool = False, live: bool | None = None,
-                  engine: Any = None) -> int:
-    """The command; returns its exit status. ``engine``: instead of Ray (tests: ``InProcessEngine``)."""
+                  engine: Any = None, into: str | Path | None = None) -> int:
+    """The command; returns its exit status. ``engine``: instead of Ray (tests: ``InProcessEngine``); ``into``: a
+    markdown document that gets the summary as this sweep's block (:mod:`.doc_section`)."""
     if workers is not None and workers < 1:
         print("earthcut sweep: --workers must be at least 1", file=sys.stderr)
+        return EXIT_INVALID
+    if into is not None and not Path(into).is_file():
+        print(f"earthcut sweep: --into {into}: no such document (it must exist; the sweep's block is added at its "
+              f"end, or replaces the block there)", file=sys.stderr)
         return EXIT_INVALID
     if engine is None and importlib.util.find_spec("ray") is None:
         print(INSTALL_RAY, file=sys.stderr)
@@ -89,7 +94,22 @@ def sweep_command(path: str | Path, out: str | Path | None = None, *, address: s
                 entry.run.wall_limit_s, sweep.spec.run_log,
                 {"mission": entry.run.label, "axes": dict(entry.run.values)})
             for entry in planned if entry.run.run_id not in done]
-    return _run(sweep, out, jobs, rows, by_id, len(done), address, workers, live, engine)
+    status = _run(sweep, out, jobs, rows, by_id, len(done), address, workers, live, engine)
+    if into is not None and status in (EXIT_OK, EXIT_FAILED):  # every run recorded: the block is the whole sweep's
+        _write_into(Path(into), sweep, Path(path), out)
+    return status
+
+
+def _write_into(document: Path, sweep: Any, path: Path, out: Path) -> None:
+    from .doc_section import block_markdown, write_into  # noqa: PLC0415
+
+    try:
+        file = path.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        file = str(path)
+    command = f"earthcut sweep {file} --into {document.as_posix()}"
+    write_into(document, sweep.name, file, block_markdown((out / SUMMARY_FILE).read_text(encoding="utf-8"), command))
+    print(f"sweep {sweep.name}: its summary is in {document}")
 
 
 def _run(sweep: Any, out: Path, jobs: list[Job], rows: dict[str, Any], by_id: dict[str, Any], skipped: int,

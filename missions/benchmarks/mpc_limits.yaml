@@ -20,4 +20,4 @@ axes:
 max_duration_s: 120
 wall_limit_s: 1800
 run_log: false
-summary_figures: [max_power_ratio, max_flow_ratio, final_mean_abs_m, cycles]
+summary_figures: [max_power_ratio, max_flow_ratio, cycles]
