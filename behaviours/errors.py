@@ -28,6 +28,8 @@ class TaskError(enum.IntEnum):
     BODY_IN_GROUND = 711  #: boom, stick or house below the mapped ground
     HARD_GROUND = 712  #: the cut stalled at relief pressure with the edge still: ground the bucket cannot cut
     TARGET_UNREACHABLE = 713  #: the share stays out of tolerance and the planner can do no more from here
+    ZONE_ENTERED = 714  #: a part of the machine within its stopping distance of an exclusion zone, an overhead
+    #: line's clearance or (the bucket) a buried service's depth
     NO_CALIBRATION = 720  #: no calibration file and nominal extrinsics not allowed
     BAD_CALIBRATION = 721  #: the calibration file is missing or unreadable
     DRIVE_TIMEOUT = 730  #: the crawler did not arrive in time

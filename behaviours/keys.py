@@ -19,6 +19,7 @@ INSPECTION = "/mission/inspection"  #: the mission's inspection settings (radian
 DUMP_SITE = "/mission/dump_site"  #: the dump area (model.dump_area.DumpArea) the loads fill
 WORK_SHARES = "/mission/work_shares"  #: list[WorkShare], one per base location, in visiting order
 CALIBRATION = "/mission/calibration"  #: the mission's calibration section (file, allow_nominal)
+ZONES = "/mission/zones"  #: the site's zones (model.zones.SiteZones): exclusion zones, overhead lines, buried services
 
 # Written by leaves while the mission runs.
 ELEVATION_MAP = "/map/elevation"  #: the mapping plugin's current landscape estimate
@@ -33,7 +34,7 @@ FINAL_MAP_ERROR = "/report/final_map_error"  #: ErrorStats of the map over the R
 
 # What the executive writes before the first tick (earthcut.executive.mission.runtime.seed_blackboard): a
 # leaf's input on one of these keys always has a writer.
-SEEDED = (BASE_LOCATIONS, ROI, TARGET, TOLERANCES, INSPECTION, DUMP_SITE, WORK_SHARES, CALIBRATION)
+SEEDED = (BASE_LOCATIONS, ROI, TARGET, TOLERANCES, INSPECTION, DUMP_SITE, WORK_SHARES, CALIBRATION, ZONES)
 
 
 def _types() -> dict[str, Any]:
@@ -44,10 +45,11 @@ def _types() -> dict[str, Any]:
     from earthcut.model.frames import BasePose  # noqa: PLC0415
     from earthcut.model.messages import LidarScan, MachineState  # noqa: PLC0415
     from earthcut.model.work_share import WorkShare  # noqa: PLC0415
+    from earthcut.model.zones import SiteZones  # noqa: PLC0415
 
     return {BASE_LOCATIONS: list[BasePose], BASE_LOCATION: BasePose, ROI: np.ndarray, DUMP_SITE: DumpArea,
             WORK_SHARES: list[WorkShare], LIDAR_SCANS: list[LidarScan], MACHINE_ESTIMATE: MachineState,
-            MACHINE_COMMAND: np.ndarray, LAST_SCAN_TIME: dict, CALIBRATION_SOURCE: str}
+            MACHINE_COMMAND: np.ndarray, LAST_SCAN_TIME: dict, CALIBRATION_SOURCE: str, ZONES: SiteZones}
 
 
 TYPES: dict[str, Any] = _types()

@@ -1,10 +1,14 @@
-"""``WithinWorkspace?``: the arm's strokes and its body boxes against the mapped ground, every tick.
+"""``WithinWorkspace?``: the arm's strokes, its body boxes against the mapped ground and the site's zones, every tick.
 
 One of the safety guard's conditions. It fails when a measured cylinder length is beyond
-its stroke by more than ``stroke_margin`` or when a box of the boom, stick or house reaches more than
-``ground_penetration`` below the mapped ground (the bucket is left out: it digs). When it
-fails the valves go neutral *before* the failure is reported, so the machine has stopped
-by the time the guard terminates the running phase.
+its stroke by more than ``stroke_margin``, when a box of the boom, stick or house reaches more than
+``ground_penetration`` below the mapped ground (the bucket is left out: it digs), or when a body
+box comes within its stopping distance of one of the mission's zones (:mod:`earthcut.model.zones`:
+an exclusion zone, an overhead line's clearance, a buried service's depth for the bucket). The
+stopping distance is each box's fastest speed at the pose with every joint at its largest rate,
+times ``stopping_time`` (:mod:`earthcut.model.stopping`). When it fails the valves go neutral
+*before* the failure is reported, so the machine has stopped by the time the guard terminates the
+running phase.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from py_trees.common import Status
 from pydantic import Field
 
 from earthcut.model.grid import HeightMap
+from earthcut.model.stopping import STOPPING_TIME, stopping_margins
+from earthcut.model.zones import Intrusion, SiteZones, intrusions
 
 from . import keys
 from .errors import TaskError
@@ -29,16 +35,21 @@ class WithinWorkspace(Leaf):
     """SUCCESS while the cylinders are within their strokes and the arm and house clear the mapped ground."""
 
     condition = True
-    summary = "strokes kept, boom, stick and house above the mapped ground"
+    summary = "strokes kept, boom, stick and house above the mapped ground, every part out of the site's zones"
     INPUT_PORTS = {
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
+        "zones": Port(keys.ZONES, "the mission's exclusion zones, overhead lines and buried services", required=False),
     }
 
     class Config(LeafConfig):
         stroke_margin: float = Field(0.02, ge=0, description="tolerated travel beyond a stroke end [m]")
         ground_penetration: float = Field(0.25, ge=0, description="tolerated depth of a checked part below the "
                                                                   "mapped ground (map noise, soil on the part) [m]")
+        stopping_time: float = Field(STOPPING_TIME, ge=0, le=10,
+                                     description="reaction and stopping time the zone margin covers: each part "
+                                                 "keeps its fastest speed at the pose (every joint at its largest "
+                                                 "rate) times this from every zone [s]")
 
     def update(self) -> Status:
         machine = self.context.require_machine()
@@ -53,17 +64,35 @@ class WithinWorkspace(Leaf):
             return self._fail(TaskError.OUTSIDE_STROKE,
                               f"{name} cylinder at {q[1 + i]:.3f} m, stroke {machine.length_min[i]:.3f}.."
                               f"{machine.length_max[i]:.3f} m")
+        state = estimated_state(self)  # the boxes on the filtered state: the swing encoder's noise is degrees
+        entry = self._zone_entry(np.asarray(state.q, dtype=float), state.base)
+        if entry is not None:
+            return self._fail(TaskError.ZONE_ENTERED, entry.sentence())
         try:
             estimate: HeightMap | None = self.read("elevation")
         except KeyError:
             estimate = None
         if estimate is not None:
-            state = estimated_state(self)  # the boxes on the filtered state: the swing encoder's noise is degrees
             depth, part = self._deepest(estimate, np.asarray(state.q, dtype=float), state.base)
             if depth > self.config.ground_penetration:
                 return self._fail(TaskError.BODY_IN_GROUND, f"{part} {depth:.2f} m below the mapped ground")
-        self.feedback_message = "within strokes, clear of the ground"
+        self.feedback_message = "within strokes, clear of the ground and of the zones"
         return Status.SUCCESS
+
+    def _zone_entry(self, q: np.ndarray, base) -> Intrusion | None:
+        """The worst zone a body box comes within its stopping distance of, or None (also with no zones)."""
+        try:
+            zones: SiteZones | None = self.read("zones")
+        except KeyError:
+            zones = None
+        if zones is None or zones.empty:
+            return None
+        machine = self.context.require_machine()
+        boxes = machine.body_boxes(q, base)
+        time = self.config.stopping_time
+        found = intrusions(zones, boxes, stopping_margins(machine, q, base, time, boxes),
+                           stopping_margins(machine, q, base, time, boxes, vertical=True))
+        return found[0] if found else None
 
     def _deepest(self, estimate: HeightMap, q: np.ndarray, base) -> tuple[float, str]:
         """Largest depth of a checked part's corners (and bottom-face centre) below the map, and which part."""

@@ -65,6 +65,17 @@ def _backend_selection(mission: LoadedMission, backend_name: str | None) -> tupl
     return Selection("backends", backend_name, config, cls), None
 
 
+def build_mission_tree(mission: LoadedMission, context: MissionContext) -> BuiltTree:
+    """The mission's tree for a run: an XML file (``tree: {file:}``) built by py_trees' own XML parser with earthcut's
+    node registry (:mod:`.tree.xml_pytrees`; ``load_mission`` has checked it, every mistake located), a YAML or the
+    default tree by the builder (:func:`.tree.build_tree`). Either is the same tree node by node."""
+    if mission.tree_file is not None:
+        from .tree.xml_pytrees import build_xml_tree  # noqa: PLC0415
+
+        return build_xml_tree(mission.tree_file, context, validate=False)
+    return build_tree(mission.tree, context)
+
+
 def _plugins_needed(mission: LoadedMission, built: BuiltTree, allow_unbuilt: bool) -> tuple[dict[str, Selection], list[str]]:
     """Plugin selections the runnable leaves call, and what is missing among them."""
     leaves = ((type(leaf), leaf.name) for leaf in built.leaves if type(leaf).built() or not allow_unbuilt)
@@ -321,7 +332,7 @@ def run_mission(path: str | Path, *, backend_name: str | None = None, out: Path 
         out = claimed
     assert out is not None
     context = mission.context()
-    built = build_tree(mission.tree, context)
+    built = build_mission_tree(mission, context)
     backend_selection, backend_problem = _backend_selection(mission, backend_name)
     plugins, missing = _plugins_needed(mission, built, allow_unbuilt)
     if backend_problem:

@@ -38,13 +38,13 @@ WALL_COLUMNS = {"wall_time_s", "run_wall_s"}
 pytestmark = [pytest.mark.slow(wall_s=200)]  # the smoke benchmark killed and resumed, a tiny sweep twice
 
 
-def start_sweep(sweep: Path, out: Path, *extra: str, plugins: Path | None = None) -> subprocess.Popen:
+def start_sweep(sweep: Path, out: Path, *extra: str, plugins: Path | None = None, workers: int = 2) -> subprocess.Popen:
     """``earthcut sweep`` in its own process (PYTHONPATH gets ``plugins``, as installing a package would)."""
     env = dict(os.environ)
     if plugins is not None:
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(plugins), env.get("PYTHONPATH", "")) if p)
     return subprocess.Popen([sys.executable, "-m", "earthcut.executive.cli", "sweep", str(sweep), "--out", str(out),
-                             "--workers", "2", *extra], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                             "--workers", str(workers), *extra], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
 
 
@@ -82,7 +82,7 @@ def table_of(out: Path) -> list[dict[str, str]]:
 def test_the_smoke_benchmark_killed_midway_resumes_and_runs_only_what_was_left(tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "smoke"
-    driver = start_sweep(SMOKE, out)
+    driver = start_sweep(SMOKE, out, workers=1)  # one run at a time: the least run twice (the one killed)
     deadline = time.monotonic() + 600
     try:
         while not any(r["status"] == "success" for r in records(out).values()):
@@ -106,7 +106,7 @@ def test_the_smoke_benchmark_killed_midway_resumes_and_runs_only_what_was_left(t
     kept = {run: (out / "runs" / run / REPORT_FILE).stat().st_mtime_ns for run in done_before}
     recorded = records(out)
 
-    resumed = start_sweep(SMOKE, out, "--resume")
+    resumed = start_sweep(SMOKE, out, "--resume", workers=1)
     output = resumed.communicate(timeout=900)[0].decode()
     assert resumed.returncode == 0, output
     assert f"4 runs ({len(done_before)} already done): 4 success" in output

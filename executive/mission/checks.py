@@ -21,7 +21,8 @@ Each failing check points at the exact item (``base_locations[2]``, ``roi.vertic
   base location, and outside every base location's tail-swing envelope (the house's
   ``upper.tail_swing_radius``) by ``SWING_CLEARANCE``,
 * the target needs no fill beyond the tip-grading threshold (earthcut only cuts),
-* the inspection's boom angle is one the boom can hold.
+* the inspection's boom angle is one the boom can hold,
+* the mission's zones can be kept out of (:mod:`.zone_checks`).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from earthcut.model.yamlfile import DataPath, Located, LocatedData
 from . import polygon
 from .loader import base_poses, dump_outline, roi_polygon
 from .schema import Mission, PolygonRoi
+from .zone_checks import check_zones
 
 #: spacing of the reach samples along the ROI outline and inside it [m]
 SAMPLE_SPACING = 0.5
@@ -94,6 +96,7 @@ class _Checker:
                 self.roi_reach()
                 self.dump_site()
                 self.target_is_a_cut()
+                check_zones(self)
         self.inspection()
 
     # ------------------------------------------------------------------ site

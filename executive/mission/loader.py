@@ -28,6 +28,7 @@ from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.machine import Machine, build_machine, load_machine
 from earthcut.model.terrain import HeightMapTerrain, TerrainSpec, UnevenTerrain, heights, rasterize
+from earthcut.model.zones import SiteZones
 from earthcut.model.yamlfile import (ConfigError, DataPath, Located, LocatedData,
                                      read_yaml, validate)
 
@@ -36,7 +37,7 @@ from ..tree.build import plugin_users
 from ..tree.default import default_tree_document
 from ..tree.parse import located_at, parse_tree, prefixed
 from ..tree.spec import NodeSpec
-from ..tree.source import tree_source
+from ..tree.source import tree_file, tree_source
 from ..tree.wiring import check_wiring
 from .schema import Mission, PluginChoice, RectangleRoi
 
@@ -100,6 +101,9 @@ class LoadedMission:
     warnings: list[Located] = field(default_factory=list)
     #: per base location, the ROI points its planner can finish (None: the planner cannot tell)
     finishable: Any = None
+    #: the BehaviorTree.CPP XML file the tree is read from (``tree: {file:}``), None for a YAML or default tree:
+    #: ``earthcut run`` builds it with py_trees' XML parser (:mod:`earthcut.executive.tree.xml_pytrees`)
+    tree_file: Path | None = None
 
     @property
     def name(self) -> str:
@@ -130,6 +134,10 @@ class LoadedMission:
         """The dump area, with the initial ground under it on the site's cell (:mod:`earthcut.model.dump_area`)."""
         return dump_area(self.spec)
 
+    def site_zones(self) -> SiteZones:
+        """The mission's zones (:mod:`earthcut.model.zones`); none when it has no ``zones:`` section."""
+        return site_zones(self.spec)
+
 
 # ----------------------------------------------------------------------------- geometry helpers
 
@@ -155,13 +163,20 @@ def dump_outline(spec: Mission) -> np.ndarray:
 
 
 def dump_area(spec: Mission) -> DumpArea:
-    """The mission's dump area; its floor is the initial ground over the area (and a cell around it)."""
+    """The mission's dump area; its floor is the initial ground over the area (and a cell around it). Its
+    ``keep_out`` is the mission's exclusion zones, which the swing to and from it must not pass over."""
     d, cell = spec.dump_site, spec.site.cell
     outline = dump_outline(spec)
     (x0, y0), (x1, y1) = outline.min(axis=0) - cell, outline.max(axis=0) + cell
     grid = GridSpec.covering((float(x0), float(x1)), (float(y0), float(y1)), cell)
     floor = HeightMap(grid, rasterize(spec.site.ground, grid))
-    return DumpArea(outline, d.release_height, d.pile_limit, floor)
+    return DumpArea(outline, d.release_height, d.pile_limit, floor, keep_out=site_zones(spec).exclusions)
+
+
+def site_zones(spec: Mission) -> SiteZones:
+    """The mission's ``zones:`` as :class:`SiteZones` (a buried service's ground: the initial ground, on the site's
+    cell)."""
+    return spec.zones.site_zones(spec.site.ground, spec.site.cell)
 
 
 def base_poses(spec: Mission) -> list[BasePose]:
@@ -221,7 +236,8 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
     if errors:
         raise ConfigError(sorted(errors, key=lambda m: (m.file != str(path), m.file, m.line, m.column)))
     assert machine is not None and tree is not None and backend is not None
-    return LoadedMission(path, spec, machine, located, plugins, backend, tree, is_default, warnings, finish)
+    return LoadedMission(path, spec, machine, located, plugins, backend, tree, is_default, warnings, finish,
+                         None if is_default else tree_file(located))
 
 
 # ----------------------------------------------------------------------------- files
@@ -444,4 +460,4 @@ def _unchosen_plugins(tree: NodeSpec, plugins: dict[str, Selection | None], loca
 
 
 __all__ = ["DEFAULT_TREE_FILE", "LoadedMission", "Selection", "base_poses", "builtin_machines", "load_mission",
-           "roi_polygon"]
+           "roi_polygon", "site_zones"]

@@ -70,6 +70,7 @@ def seed_blackboard(mission: LoadedMission) -> None:
         keys.DUMP_SITE: mission.dump_area(),
         keys.WORK_SHARES: mission_shares(mission),
         keys.CALIBRATION: calibration_settings(mission),
+        keys.ZONES: mission.site_zones(),
     }
     for key, value in values.items():
         py_trees.blackboard.Blackboard.set(key, value)

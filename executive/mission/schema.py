@@ -20,6 +20,8 @@ from earthcut.model.machine_file import MachineSpec
 from earthcut.model.terrain import TerrainSpec
 from earthcut.model.units import degrees
 
+from .zones import Zones
+
 Point2 = tuple[float, float]
 Positive = Annotated[float, Field(gt=0)]
 
@@ -353,6 +355,9 @@ class Mission(_Strict):
     executive: ExecutiveSettings = Field(default_factory=ExecutiveSettings)
     calibration: Calibration = Field(default_factory=Calibration)
     tree: TreeSection | None = Field(None, description="the task tree; leave out for the default excavation tree")
+    zones: Zones = Field(default_factory=Zones, description="exclusion zones, overhead lines and buried services "
+                                                            "the machine keeps out of (docs/missions.md, 'Zones'); "
+                                                            "leave out for none")
 
     @model_validator(mode="before")
     @classmethod

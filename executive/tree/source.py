@@ -10,17 +10,22 @@ from .xml_read import xml_tree_source
 from .xml_source import read_xml
 
 
+def tree_file(located: LocatedData) -> Path | None:
+    """The XML file the mission ``located`` holds names as its tree (relative to the mission file), if any."""
+    section = located.data.get("tree") if isinstance(located.data, dict) else None
+    name = section.get("file") if isinstance(section, dict) else None
+    return None if name is None else Path(located.file).parent / str(name)
+
+
 def tree_source(located: LocatedData) -> LocatedData:
     """The located tree document (``{tree: {root:, subtrees:}}``) of the mission ``located`` holds.
 
     An XML file is read relative to the mission file; its mistakes are located in it, and a
     file that cannot be read at the mission's ``tree.file``.
     """
-    section = located.data.get("tree") if isinstance(located.data, dict) else None
-    name = section.get("file") if isinstance(section, dict) else None
-    if name is None:
+    path = tree_file(located)
+    if path is None:
         return located
-    path = Path(located.file).parent / str(name)
     if not path.is_file():
         raise ConfigError([located.locate(("tree", "file"), message=f"tree file not found: {path}")])
     return xml_tree_source(read_xml(path), str(path))

@@ -36,7 +36,7 @@ from .parse import MAX_TREE_NODES, parse_tree
 from .spec import NodeSpec
 from .xml_names import KEY_ATTRIBUTES, SUBTREE_ATTRIBUTES, SUBTREE_TAG, TYPE_OF_TAG
 from .xml_source import Position, XmlElement, parse_xml, read_xml
-from .xml_values import is_key_text, key_of, text_value
+from .xml_values import flow_value, is_key_text, key_of, text_value
 
 #: top-level elements other than <BehaviorTree> that are read past
 _SKIPPED = ("TreeNodesModel",)
@@ -214,10 +214,8 @@ class _Reader:
                 attrs[name] = text
             elif name in KEY_ATTRIBUTES.get(kind, ()) and self.is_key(text, position, attrs_path + (name,)):
                 attrs[name] = self.resolve(text, scope, position, attrs_path + (name,))
-            elif name == "selected" and not text.strip().startswith("["):  # a name, or names;separated;so
-                attrs[name] = [part.strip() for part in text.split(";") if part.strip()]
-            else:
-                attrs[name] = text_value(text)
+            else:  # YAML text; Parallel's selected also a name, or names;separated;so
+                attrs[name] = flow_value(name, text)
         children = element.children
         if NODE_TYPES[kind].is_composite:
             self.mark(attrs_path + ("children",), element.position)

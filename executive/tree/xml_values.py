@@ -42,6 +42,14 @@ def text_value(text: str) -> Any:
     return text if value is None and stripped not in ("null", "~") else value
 
 
+def flow_value(name: str, text: str) -> Any:
+    """A composite's or decorator's attribute (not a key): as YAML reads it, and Parallel's ``selected`` also as
+    child names separated by ``;`` (``selected="Task"``, ``selected="A;B"``)."""
+    if name == "selected" and not text.strip().startswith("["):
+        return [part.strip() for part in text.split(";") if part.strip()]
+    return text_value(text)
+
+
 def key_text(key: str) -> str:
     """A blackboard key as a port attribute: ``{/mission/base_location}``."""
     return "{" + key + "}"

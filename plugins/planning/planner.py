@@ -56,6 +56,7 @@ from .swept_volume import apply_cut
 from .time_allocation import PumpLimits, acceleration_limits, allocate, with_ramps
 from .tip_grading import UNREACHABLE_REST, plan_tip_grading
 from .waypoints import dump_poses, empties, hover_pose, lift_pose, transit_pose
+from .zone_swing import choose_swing, swing_blocker
 
 FloatArray = NDArray[np.float64]
 
@@ -336,6 +337,11 @@ class ExcavationPlanner(PlanningPlugin):
             paths.append(path)
             return path
 
+        keep_out = dump_site.keep_out if isinstance(dump_site, DumpArea) else ()
+        blocker = swing_blocker(self.machine, keep_out, base, start_q, profile.q[0])
+        if blocker is not None:
+            return CyclePlan(Outcome.NO_COLLISION_FREE_PATH, f"phase 1 (approach): the swing from the start to the cut "
+                                                             f"passes the arm over exclusion zone '{blocker}'")
         before = self.collision_field(filled, grid, base, swing)
         # swing high, then come down onto the point of attack from above: A* leg by leg
         hover = hover_pose(self.arm, before, profile.q[0], margin=c.clearance)
@@ -358,7 +364,7 @@ class ExcavationPlanner(PlanningPlugin):
         landing: DumpLanding | None = None
         if isinstance(dump_site, DumpArea):
             t = time.perf_counter()
-            found = self.dump_goals(after, base, dump_site, profile.volume, fill)
+            found = self.dump_goals(after, base, dump_site, profile.volume, fill, start=profile.q[-1])
             timings["dump_area_ms"] = (time.perf_counter() - t) * 1e3
             if isinstance(found, CyclePlan):
                 return CyclePlan(found.outcome, found.message, paths=tuple(paths))
@@ -387,9 +393,14 @@ class ExcavationPlanner(PlanningPlugin):
         return paths, landing
 
     def dump_goals(self, field: CollisionField, base: BasePose, area: DumpArea, volume: float,
-                   fill: float) -> tuple[tuple[FloatArray, FloatArray], DumpLanding] | CyclePlan:
+                   fill: float, start: FloatArray | None = None) -> tuple[tuple[FloatArray, FloatArray], DumpLanding] \
+            | CyclePlan:
         """Carry and dump poses over the best place of the dump area that takes a load of ``volume`` (bank m^3)
-        on the map ``field`` holds (:mod:`.dump_area`), trying the ``dump_tries`` best for a pose."""
+        on the map ``field`` holds (:mod:`.dump_area`), trying the ``dump_tries`` best for a pose.
+
+        With the area's ``keep_out`` zones and the cut's end configuration ``start``, a place is taken only if the
+        swing from ``start`` to its carry pose passes the arm over no zone one way or the other (:mod:`.zone_swing`:
+        the carry and dump poses then a turn on where the other way is the clear one)."""
         c = self.config
         load = min(volume, self.machine.bucket_capacity / c.swell)  # the rest is pushed ahead of the edge
         found = landings(area, field.grid, field.heights, base, load, float(np.tan(c.dump_repose)), self.arm.width,
@@ -407,18 +418,31 @@ class ExcavationPlanner(PlanningPlugin):
         # the first place whose dump pose empties the bucket; else the first with any (a part load it does not
         # let go of is carried into the next cycle and spills where the bucket next tilts, on the work)
         holding_on = None
+        blockers: list[str] = []
         for point, height, top in zip(found.points[places], found.pile_height[places], found.pile_top[places]):
             edge = release_height(area, field.grid, field.heights, point, float(top))
             goals = dump_poses(self.arm, field, base, point, c.dump_clearance, c.clearance, fill=fill, edge_z=edge,
                                offsets=c.dump_offsets)
             if goals is None:
                 continue
+            if area.keep_out and start is not None:
+                swing, blocker = choose_swing(self.machine, area.keep_out, base, start, goals[0])
+                if swing is None:
+                    blockers.append(str(blocker))
+                    continue
+                shift = swing - float(goals[0][0])
+                goals = (goals[0] + np.array([shift, 0, 0, 0]), goals[1] + np.array([shift, 0, 0, 0]))
             landing = DumpLanding(float(point[0]), float(point[1]), edge, float(height), load)
             if empties(self.arm, goals[1]):
                 return goals, landing
             holding_on = holding_on or (goals, landing)
         if holding_on is not None:
             return holding_on
+        if blockers:
+            names = ", ".join(sorted({f"'{name}'" for name in blockers}))
+            return CyclePlan(Outcome.DUMP_UNREACHABLE, f"every swing from the cut to the {len(blockers)} places of "
+                                                       f"the dump area with a dump pose passes the arm over exclusion "
+                                                       f"zone {names}, either way round")
         return CyclePlan(Outcome.DUMP_UNREACHABLE, f"no carry and dump pose over the {len(places)} lowest places of "
                                                    f"the dump area round ({area.centre[0]:.2f}, "
                                                    f"{area.centre[1]:.2f}) that take the load ({len(found)} do)")

@@ -1,0 +1,70 @@
+"""Which way to swing between the cut and the dump so that the arm passes over no exclusion zone.
+
+A swing from the cut's end to the carry pose over the dump can go either way round: the
+direct one (the planner's swing coordinate between the two) or the other (the carry pose a
+whole turn on, ``+-2 pi``), which the A* and the tracker follow like any other swing angle.
+:func:`swing_blocker` checks the swept arc: the house and arm boxes (not the crawler: it
+stands still) at every ``SWING_STEP`` of swing, in the arm shapes of both ends, each kept its
+stopping distance (:mod:`earthcut.model.stopping`) from every zone; :func:`choose_swing` takes
+the direct way if it is clear, else the other, else None.
+
+Only the swing is checked, not the A*'s intermediate arm shapes (between the two ends' on a
+swing, in practice); ``WithinWorkspace?`` still checks every tick.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from earthcut.model.frames import BasePose
+from earthcut.model.machine import Machine
+from earthcut.model.stopping import STOPPING_TIME, stopping_margins
+from earthcut.model.zones import ExclusionZone, SiteZones, intrusions
+
+FloatArray = NDArray[np.float64]
+
+#: swing step of the checked arc [rad]
+SWING_STEP = math.radians(2.0)
+#: lattice spacing the boxes are sampled with here [m] (the tick check samples finer)
+PLAN_STEP = 0.5
+#: the links that swing (the crawler's boxes stay where they are)
+SWUNG_LINKS = ("cabin", "boom", "stick", "bucket")
+
+
+def swing_blocker(machine: Machine, zones: Sequence[ExclusionZone], base: BasePose, start: ArrayLike,
+                  goal: ArrayLike, time: float = STOPPING_TIME) -> str | None:
+    """The first exclusion zone the swing from configuration ``start`` to ``goal`` passes the arm over (in either end's
+    arm shape), or None."""
+    if not zones:
+        return None
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    count = max(int(math.ceil(abs(goal[0] - start[0]) / SWING_STEP)), 1) + 1
+    swings = np.linspace(start[0], goal[0], count)
+    q = np.concatenate([np.column_stack([swings, np.broadcast_to(end[1:], (count, 3))]) for end in (start, goal)])
+    boxes = machine.body_boxes(q, base, links=SWUNG_LINKS)
+    margins = stopping_margins(machine, q, base, time, boxes)
+    found = intrusions(SiteZones(exclusions=tuple(zones)), boxes, margins, step=PLAN_STEP)
+    return found[0].zone if found else None
+
+
+def choose_swing(machine: Machine, zones: Sequence[ExclusionZone], base: BasePose, start: ArrayLike,
+                 goal: ArrayLike) -> tuple[float | None, str | None]:
+    """The goal's swing angle to plan to (the direct one, else a turn on the other way) and None; or None and the
+    zone that blocks both ways."""
+    goal = np.asarray(goal, dtype=float)
+    start = np.asarray(start, dtype=float)
+    blocker = swing_blocker(machine, zones, base, start, goal)
+    if blocker is None:
+        return float(goal[0]), None
+    other = goal.copy()
+    other[0] -= math.copysign(2.0 * math.pi, goal[0] - start[0]) if goal[0] != start[0] else 2.0 * math.pi
+    if swing_blocker(machine, zones, base, start, other) is None:
+        return float(other[0]), None
+    return None, blocker
+
+
+__all__ = ["choose_swing", "swing_blocker"]
