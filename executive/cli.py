@@ -78,6 +78,9 @@ def _parser() -> argparse.ArgumentParser:
     form = p.add_mutually_exclusive_group()
     form.add_argument("--json", action="store_true", help="print one JSON object {leaves: [...], failed: [...]}")
     form.add_argument("--markdown", action="store_true", help="print Markdown (docs/leaves.md)")
+    form.add_argument("--format", choices=("text", "json", "markdown", "groot"), default=None,
+                      help="text (default), json, markdown, or groot: the <TreeNodesModel> of every leaf, composite "
+                           "and decorator, for Groot2's palette (docs/trees.md)")
 
     p = sub.add_parser("schema", help="print the JSON Schema of mission (or machine) files, for editor completion")
     p.add_argument("which", nargs="?", choices=("mission", "machine"), default="mission",
@@ -286,8 +289,17 @@ def _cmd_leaves(args: argparse.Namespace) -> int:
             hint = f"; did you mean {close[0]!r}?" if close else f"; registered: {', '.join(known)}"
             print(f"earthcut leaves: no leaf {name!r}{hint}", file=sys.stderr)
         return EXIT_INVALID
+    form = args.format or ("json" if args.json else "markdown" if args.markdown else "text")
+    if form == "groot":
+        if args.names:
+            print("earthcut leaves: --format groot writes every node's model; leave out the names", file=sys.stderr)
+            return EXIT_INVALID
+        from .tree.nodes_model import nodes_model_xml  # noqa: PLC0415
+
+        sys.stdout.write(nodes_model_xml(registry))
+        return EXIT_OK
     ref = reference(registry, args.names or None)
-    render = json_reference if args.json else markdown_reference if args.markdown else text_reference
+    render = {"json": json_reference, "markdown": markdown_reference, "text": text_reference}[form]
     sys.stdout.write(render(ref))
     return EXIT_OK
 

@@ -282,6 +282,19 @@ def test_earthcut_tree_format_xml(capsys):
     assert [t.attrib["ID"] for t in root.findall("BehaviorTree")][0] == root.attrib["main_tree_to_execute"]
 
 
+def test_earthcut_leaves_format_groot_is_the_palette_of_every_node(capsys):
+    registry = default_registry()
+    assert main(["leaves", "--format", "groot"]) == 0
+    root = ET.fromstring(capsys.readouterr().out)  # well-formed
+    assert root.tag == "root" and root.attrib["BTCPP_format"] == "4" and root.find("BehaviorTree") is None
+    (model,) = root.findall("TreeNodesModel")
+    assert {e.attrib["ID"] for e in model} == {XML_TAG[k] for k in NODE_TYPES} | set(registry.names("behaviours"))
+    cut = next(e for e in model if e.attrib["ID"] == "Cut")
+    assert {p.attrib["name"]: p.tag for p in cut if p.attrib["name"] in ("target", "raised_target")} == \
+        {"target": "input_port", "raised_target": "output_port"}
+    assert main(["leaves", "Cut", "--format", "groot"]) == 2  # the palette is every node's, not a choice
+
+
 # ----------------------------------------------------------------------------- wiring: writers and types
 
 

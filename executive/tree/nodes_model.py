@@ -74,6 +74,15 @@ def tree_nodes_model(registry: Registry | None = None) -> ET.Element:
     return model
 
 
+def nodes_model_xml(registry: Registry | None = None) -> str:
+    """A file of node models alone (``earthcut leaves --format groot``): what Groot2's "load palette" imports
+    to show earthcut's nodes with their ports and parameters before any tree uses them."""
+    root = ET.Element("root", {"BTCPP_format": "4"})
+    root.append(tree_nodes_model(registry))
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
 def _port_type(cls: Any, port: str) -> str:
     """The declared data type of a leaf's port, by name (``Any`` where it declares none)."""
     data_type = cls.get_port_type(port)
