@@ -346,3 +346,149 @@ def test_a_mission_whose_tree_reads_an_unwritten_key_does_not_load(tmp_path):
     with pytest.raises(ConfigError) as caught:
         load_mission(path)
     assert [(m.file, m.line, m.column) for m in caught.value.messages] == [(str(tmp_path / "task.xml"), 4, 5)]
+
+
+# ----------------------------------------------------------------------------- files that include others
+
+
+def split_tree(text: str, folder: Path) -> Path:
+    """One tree file's ``text`` written as three files that include one another, the same tree: ``main.xml`` keeps
+    the main tree (and the node models) and includes ``subtrees/more.xml`` (the first half of the other
+    <BehaviorTree>s), which includes ``../lib/rest.xml`` (the rest; relative to itself, not to main.xml)."""
+    root = ET.fromstring(text)
+    main_id = root.attrib["main_tree_to_execute"]
+    others = [e for e in root if e.tag == "BehaviorTree" and e.attrib["ID"] != main_id]
+    assert len(others) >= 2, "a tree with two subtrees at least"
+    half = len(others) // 2
+    files = {"main.xml": ("subtrees/more.xml", [e for e in root if e not in others]),
+             "subtrees/more.xml": ("../lib/rest.xml", others[:half]), "lib/rest.xml": (None, others[half:])}
+    for name, (include, elements) in files.items():
+        out = ET.Element("root", {"BTCPP_format": "4", **({"main_tree_to_execute": main_id}
+                                                             if name == "main.xml" else {})})
+        if include is not None:
+            ET.SubElement(out, "include", {"path": include})
+        out.extend(elements)
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_text(ET.tostring(out, encoding="unicode"))
+    return folder / "main.xml"
+
+
+def xml_mission(folder: Path, tree_file: str) -> Path:
+    """quick.yaml with its tree in ``tree_file`` (relative to the mission, in ``folder``)."""
+    (folder / "machines").mkdir(exist_ok=True)
+    (folder / "machines" / "hx300.yaml").write_text((MISSIONS / "machines" / "hx300.yaml").read_text())
+    path = folder / f"quick_{Path(tree_file).stem}.yaml"
+    path.write_text((MISSIONS / "quick.yaml").read_text() + f"tree:\n  file: {tree_file}\n")
+    return path
+
+
+def test_a_tree_split_into_files_that_include_one_another_is_the_one_file_tree(tmp_path):
+    default = load_mission(MISSIONS / "quick.yaml")
+    text = tree_xml(build_tree(default.tree, default.context()).root)
+    (tmp_path / "one.xml").write_text(text)
+    split_tree(text, tmp_path)
+    assert "<include" in (tmp_path / "subtrees" / "more.xml").read_text()
+    one, split = load_mission(xml_mission(tmp_path, "one.xml")), load_mission(xml_mission(tmp_path, "main.xml"))
+    one_built, split_built = build_tree(one.tree, one.context()), build_tree(split.tree, split.context())
+    assert describe(split_built.root) == describe(one_built.root)  # node by node
+    assert tree_yaml(split_built.root) == tree_yaml(one_built.root)  # and the same subtrees
+    assert [(type(x), x.name) for x in split_built.leaves] == [(type(x), x.name) for x in one_built.leaves]
+    where = {Path(node.where.rsplit(":", 2)[0]) for node in split.tree.walk()}  # each node in its own file
+    assert where == {tmp_path / "main.xml", tmp_path / "subtrees" / "more.xml", tmp_path / "lib" / "rest.xml"}
+
+
+INCLUDED = "<root>\n  <BehaviorTree ID='S'>\n    <Wait duration='1'/>\n  </BehaviorTree>\n</root>"
+
+
+def including(include: str) -> str:
+    return (f"<root main_tree_to_execute='M'>\n  {include}\n  <BehaviorTree ID='M'>\n    <SubTree ID='S'/>\n"
+            f"  </BehaviorTree>\n</root>")
+
+
+@pytest.mark.parametrize("include", ["<include path='sub.xml'/>", "<Include file='sub.xml'/>",
+                                     "<Import src='sub.xml'/>", "<INCLUDE path=' ./sub.xml '/>"])
+def test_an_include_is_read_in_each_spelling(fakes, tmp_path, monkeypatch, include):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub.xml").write_text(INCLUDED)
+    wait = build(including(include), fakes).root
+    assert (wait.name, wait.earthcut_subtree, wait.config.duration) == ("Wait", "S", 1)
+
+
+def test_a_file_included_twice_is_read_once_and_the_main_tree_is_the_file_own(fakes, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub.xml").write_text(INCLUDED)
+    (tmp_path / "a.xml").write_text("<root><include path='sub.xml'/><BehaviorTree ID='A'><SubTree ID='S'/>"
+                                    "</BehaviorTree></root>")
+    text = ("<root><include path='a.xml'/><include path='sub.xml'/>\n<BehaviorTree ID='M'><Sequence>"
+            "<SubTree ID='A'/><SubTree ID='S'/></Sequence></BehaviorTree></root>")
+    top = build(text, fakes).root  # no main_tree_to_execute: M, the one tree this file defines
+    assert [c.earthcut_subtree for c in top.children] == ["A", "S"]
+
+
+def included_mistakes(text: str, files: dict[str, str | bytes], registry) -> list[tuple[str, int, int, str]]:
+    """The located messages of ``text`` read as ``task.xml`` in the current folder beside ``files``."""
+    for name, content in files.items():
+        (Path.cwd() / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+    with pytest.raises(ConfigError) as caught:
+        parse(text, registry)
+    return [(m.file, m.line, m.column, m.message) for m in caught.value.messages]
+
+
+@pytest.mark.parametrize("include, files, where, message", [
+    ("<include path='nope.xml'/>", {}, ("task.xml", 2, 3), "included file not found: nope.xml"),
+    ("<include/>", {}, ("task.xml", 2, 3), "an <include> names the file it includes: path="),
+    ("<include path=' '/>", {}, ("task.xml", 2, 3), "an <include> names the file it includes: path="),
+    ("<include path='sub.xml'/>", {"sub.xml": b"<root>\n  <BehaviorTree ID='\xff'/></root>"}, ("task.xml", 2, 3),
+     "cannot include sub.xml: sub.xml:2:21: cannot read file: 'utf-8' codec can't decode byte 0xff"),
+    ("<include path='sub.xml'/>", {"sub.xml": "<root>\n  <BehaviorTree ID='S'><Wait></BehaviorTree>\n</root>"},
+     ("task.xml", 2, 3), "cannot include sub.xml: sub.xml:2:32: not well-formed XML: mismatched tag"),
+    ("<include path='sub.xml'/>", {"sub.xml": "<tree>\n</tree>"}, ("task.xml", 2, 3),
+     "cannot include sub.xml: its root element is <tree>, not the <root> of a BehaviorTree.CPP tree file "
+     "(sub.xml:1:1)"),
+    ("<include path='task.xml'/>", {}, ("task.xml", 2, 3), "the includes make a cycle (task.xml -> task.xml)"),
+    ("<include path='a.xml'/>", {"a.xml": "<root>\n  <include path='task.xml'/>\n</root>"}, ("a.xml", 2, 3),
+     "the includes make a cycle (task.xml -> a.xml -> task.xml)"),
+    ("<include path='sub.xml'/>", {"sub.xml": INCLUDED.replace("'S'", "'M'")}, ("task.xml", 3, 17),
+     "two <BehaviorTree> elements have the ID 'M' (the first at sub.xml:2:3)"),
+    ("<include path='sub.xml' ros_pkg='nav'/>", {}, ("task.xml", 2, 27), "<include ros_pkg=...> is not read"),
+    # mistakes inside the included file, in that file
+    ("<include path='sub.xml'/>", {"sub.xml": INCLUDED.replace("duration", "duraton")}, ("sub.xml", 3, 11),
+     "did you mean 'duration'?"),
+    ("<include path='sub.xml'/>", {"sub.xml": INCLUDED.replace("<Wait duration='1'/>", "<SubTree ID='Nope'/>")},
+     ("sub.xml", 3, 14), "no <BehaviorTree> has the ID 'Nope'"),
+    ("<include path='sub.xml'/>", {"sub.xml": INCLUDED.replace("<BehaviorTree ID='S'>", "<BehaviorTree>")},
+     ("sub.xml", 2, 3), "a <BehaviorTree> needs an ID"),
+    ("<include path='sub.xml'/>", {"sub.xml": "<root>\n  <Tree/>\n</root>"}, ("sub.xml", 2, 3),
+     "unexpected <Tree> in <root>"),
+    ("<include path='sub.xml'/>", {"sub.xml": "<root>\n  <BehaviorTree ID='S'>\n    <include path='x.xml'/>"
+                                              "\n  </BehaviorTree>\n</root>"},
+     ("sub.xml", 3, 5), "<include> is read only as a direct child of <root>"),
+])
+def test_include_mistakes_are_located(fakes, tmp_path, monkeypatch, include, files, where, message):
+    monkeypatch.chdir(tmp_path)
+    found = included_mistakes(including(include), files, fakes)
+    assert any((file, line, column) == where and message in text_ for file, line, column, text_ in found), found
+
+
+def test_an_include_inside_a_tree_is_refused_where_it_stands(fakes, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub.xml").write_text(INCLUDED)
+    text = "<root>\n  <BehaviorTree ID='M'>\n    <Sequence>\n      <include path='sub.xml'/>\n    </Sequence>" \
+           "\n  </BehaviorTree>\n</root>"
+    assert included_mistakes(text, {}, fakes) == [
+        ("task.xml", 4, 7, "<include> is read only as a direct child of <root> (as BehaviorTree.CPP and py_trees "
+                           "read it), not inside <BehaviorTree>")]
+
+
+def test_a_mistake_two_includes_down_is_located_in_its_file_by_validate(tmp_path, capsys):
+    default = load_mission(MISSIONS / "quick.yaml")
+    split_tree(tree_xml(build_tree(default.tree, default.context()).root), tmp_path)
+    rest = tmp_path / "lib" / "rest.xml"
+    lines = rest.read_text().replace("<PlanCycle ", "<PlanCycle colour='red' ", 1).splitlines()
+    line = next(i for i, row in enumerate(lines, 1) if "colour=" in row)
+    rest.write_text("\n".join(lines))
+    column = lines[line - 1].index("colour=") + 1
+    assert main(["validate", str(xml_mission(tmp_path, "main.xml"))]) == 2
+    err = capsys.readouterr().err
+    assert f"{rest}:{line}:{column}: " in err and "unknown field 'colour'" in err, err
+    assert "Traceback" not in err

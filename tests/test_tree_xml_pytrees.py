@@ -260,6 +260,70 @@ def test_a_mission_with_an_xml_tree_file_runs_it_through_py_trees(tmp_path, monk
     assert_same_built(built, build_tree(default.tree, default.context()))
 
 
+# ----------------------------------------------------------------------------- files that include others
+
+
+def test_a_tree_split_into_files_that_include_one_another_builds_the_same_through_py_trees(tmp_path, monkeypatch):
+    """main.xml includes subtrees/more.xml, which includes ../lib/rest.xml: earthcut inlines them into the one
+    file it hands py_trees, and the tree is the one-file tree (and the YAML-built one) node by node."""
+    from py_trees.parsers import behaviour_tree_xml  # noqa: PLC0415
+
+    from test_tree_xml import split_tree  # noqa: PLC0415
+
+    from earthcut.executive.tree import xml_pytrees  # noqa: PLC0415
+
+    handed = []
+    real = behaviour_tree_xml.parse_behaviour_tree_xml
+
+    def spy(xml_file, **kwargs):
+        handed.append(Path(xml_file).read_text())
+        return real(xml_file, **kwargs)
+
+    monkeypatch.setattr(xml_pytrees, "parse_behaviour_tree_xml", spy)
+    registry = default_registry()
+    context = load_mission(MISSIONS / "quick.yaml").context()
+    (tmp_path / "hand").mkdir()
+    main = split_tree(HAND_WRITTEN, tmp_path / "hand")
+    parsed = build_xml_tree(main, context, registry)
+    assert "include" not in handed[-1].lower()  # py_trees is handed one file: no <include> of its own to read
+    py_trees.blackboard.Blackboard.storage.clear()
+    assert_same_built(parsed, build_xml_text(HAND_WRITTEN, "hand.xml", context, registry))
+    py_trees.blackboard.Blackboard.storage.clear()
+    assert_same_built(parsed, build_tree(parse_xml_tree(main.read_text(), str(main), registry), context, registry))
+
+    default = load_mission(MISSIONS / "quick.yaml")
+    yaml_built = build_tree(default.tree, default.context(), registry)
+    main = split_tree(tree_xml(yaml_built.root, registry), tmp_path)
+    py_trees.blackboard.Blackboard.storage.clear()
+    assert_same_built(build_xml_tree(main, default.context(), registry), yaml_built)
+
+
+def test_a_mission_whose_xml_tree_includes_files_runs_it_through_py_trees(tmp_path):
+    from test_tree_xml import split_tree, xml_mission  # noqa: PLC0415
+
+    from earthcut.executive import run  # noqa: PLC0415
+
+    default = load_mission(MISSIONS / "quick.yaml")
+    split_tree(tree_xml(build_tree(default.tree, default.context()).root), tmp_path)
+    written = load_mission(xml_mission(tmp_path, "main.xml"))  # validated, includes and all
+    assert written.tree_file == tmp_path / "main.xml"
+    built = run.build_mission_tree(written, written.context())  # validate=False: py_trees' parser through the layer
+    py_trees.blackboard.Blackboard.storage.clear()
+    assert_same_built(built, build_tree(written.tree, written.context()))
+    py_trees.blackboard.Blackboard.storage.clear()
+    assert_same_built(built, build_tree(default.tree, default.context()))
+
+
+def test_an_include_mistake_stops_the_py_trees_build_located(tmp_path):
+    (tmp_path / "task.xml").write_text("<root>\n  <include path='gone.xml'/>\n  <BehaviorTree ID='M'><Succeed/>"
+                                       "</BehaviorTree>\n</root>")
+    for validate in (True, False):
+        with pytest.raises(ConfigError) as caught:
+            build_xml_tree(tmp_path / "task.xml", validate=validate)
+        assert [(m.file, m.line, m.column) for m in caught.value.messages] == [(str(tmp_path / "task.xml"), 2, 3)]
+        assert "included file not found" in caught.value.messages[0].message
+
+
 # ----------------------------------------------------------------------------- the same run
 
 WALL_FIELDS = {"wall_time_s", "started_at", "timing", "behaviours", "duration", "files", "checkpoint"}

@@ -42,6 +42,15 @@ What this layer adds (the registry and a preparation of the XML it hands the par
   a uuid) so that its local keys are ``/ID/key`` as :mod:`.xml_read` has them. ``_autoremap="true"``
   (BehaviorTree.CPP; py_trees has none) becomes an explicit ``key="{key}"`` remapping of every key
   the subtree uses and an empty ``name`` (py_trees then keeps the parent's namespace).
+* includes: ``<include path=...>`` (and ``<Import>``/``<Include>``) of other files are inlined by earthcut
+  (:func:`.xml_include.tree_files`, the very reading :mod:`.xml_read` validates with), not by py_trees'
+  ``_inline_imports_into_root``: the layer gathers the ``<BehaviorTree>`` elements of the file and of
+  every file it includes and writes the copies each ``<SubTree>`` use gets into the one prepared file it
+  hands the parser, which has no include left. So the rules are the validator's (a cycle refused, an ID
+  defined twice refused, a file included twice read once) and the tree is node for node the one
+  :func:`.build.build_tree` makes from the validated document; each node's ``FILE:LINE:COL`` is in the
+  file it is written in. (py_trees' own inlining would resolve the paths against the temporary
+  directory the prepared file is written to, and skips a cycle silently.)
 * what a YAML-built tree carries beside py_trees: ``earthcut_subtree`` on the root of each expanded
   subtree (``X``, ``X#2`` for a differently remapped use, as :mod:`.xml_read` names them), the leaves
   list and the not-yet-built leaves with their ``FILE:LINE:COL``.
@@ -65,13 +74,14 @@ from py_trees.ports import CONST_PREFIX, PortInformation, PortsMixin, decode_con
 
 from earthcut.behaviours.context import MissionContext
 from earthcut.behaviours.leaf import Leaf
-from earthcut.model.yamlfile import read_text
+from earthcut.model.yamlfile import ConfigError, read_text
 
 from ..registry import Registry, default_registry
 from .build import BuiltTree, UnbuiltLeaf
 from .nodes import NODE_TYPES, NodeType
 from .serialise import describe
 from .xml_names import SUBTREE_ATTRIBUTES, SUBTREE_TAG, TYPE_OF_TAG
+from .xml_include import tree_files
 from .xml_read import parse_xml_tree
 from .xml_source import XmlElement, parse_xml
 from .xml_values import flow_value, is_key_text, key_of, text_value
@@ -124,8 +134,11 @@ def _relative_keys(items: dict[str, str], skip: tuple[str, ...] = ("name",)) -> 
 class _Preparer:
     def __init__(self, root: XmlElement, file: str):
         self.file = file
-        self.trees = {e.attrib["ID"]: e for e in root.children if e.tag == "BehaviorTree" and "ID" in e.attrib}
-        main = root.attrib.get("main_tree_to_execute") or next(iter(self.trees))
+        found = tree_files(root, file)  # this file's <BehaviorTree>s and its includes', as the validator reads them
+        if found.errors:
+            raise ConfigError(found.errors)
+        self.trees = found.trees
+        main = root.attrib.get("main_tree_to_execute") or found.own[0]
         self.out = _Prepared(ET.Element("root", {"main_tree_to_execute": main}), main)
         self.uses: dict[str, int] = {}
         self._forwarded: dict[str, set[str]] = {}
@@ -140,8 +153,7 @@ class _Preparer:
         if element.tag == SUBTREE_TAG:
             return self.use(element, subtree, stack)
         token = f"n{len(self.out.elements)}"
-        self.out.elements[token] = _Element(element.tag, element.attrib.get("name"),
-                                            f"{self.file}:{element.line}:{element.column}", subtree)
+        self.out.elements[token] = _Element(element.tag, element.attrib.get("name"), element.where, subtree)
         out = ET.Element(element.tag, {**{k: v for k, v in element.attrib.items() if k != "name"}, "name": token})
         for child in element.children:
             out.append(self.element(child, None, stack))
@@ -164,7 +176,7 @@ class _Preparer:
             # every key the subtree uses, remapped to the same key of the parent's scope; no namespace of its own
             for key in sorted(self.forwarded(tree_id) - set(definition.attrib) - set(attrib)):
                 if not _XML_NAME.fullmatch(key):
-                    raise ValueError(f"{self.file}:{element.line}:{element.column}: _autoremap of {tree_id!r}: "
+                    raise ValueError(f"{element.where}: _autoremap of {tree_id!r}: "
                                      f"py_trees' parser takes a subtree's remapping as an attribute, and the key "
                                      f"{key!r} cannot be an attribute's name; remap it explicitly")
                 attrib[key] = "{" + key + "}"

@@ -16,7 +16,11 @@ The XML side follows BehaviorTree.CPP and py_trees' parser (:mod:`py_trees.parse
   a leading ``/`` is looked up in the enclosing subtree's remappings, else it is local to
   the subtree's namespace (``/NAME/key``), as py_trees' parser scopes it; ``{/abs/key}``
   (or BehaviorTree.CPP's ``{@key}``) is the global key. Each distinct remapping of a
-  subtree becomes its own subtree of the document (``X``, ``X#2``, ...).
+  subtree becomes its own subtree of the document (``X``, ``X#2``, ...);
+* ``<include path="subtrees/drive.xml"/>`` (BehaviorTree.CPP v4; py_trees' ``<Import src>`` and
+  ``<Include file>`` too), a direct child of ``<root>``, makes the included file's ``<BehaviorTree>``
+  elements known as if written here (:mod:`.xml_include` says the rules); a mistake in an included
+  file is located in it (the document's marks carry their files: :class:`XmlLocatedData`).
 """
 
 from __future__ import annotations
@@ -35,11 +39,33 @@ from .nodes import NODE_TYPES
 from .parse import MAX_TREE_NODES, parse_tree
 from .spec import NodeSpec
 from .xml_names import KEY_ATTRIBUTES, SUBTREE_ATTRIBUTES, SUBTREE_TAG, TYPE_OF_TAG
+from .xml_include import tree_files
 from .xml_source import Position, XmlElement, parse_xml, read_xml
 from .xml_values import flow_value, is_key_text, key_of, text_value
 
-#: top-level elements other than <BehaviorTree> that are read past
-_SKIPPED = ("TreeNodesModel",)
+
+
+class XmlLocatedData(LocatedData):
+    """The located tree document of an XML tree, whose marks may be in several files (its includes).
+
+    Each mark is a :class:`~.xml_source.Mark`, which carries its file: a message is located in the file of
+    the mark it finds (``file``, the including one, where a mark has none)."""
+
+    def locate(self, path: DataPath, *, key: bool = False, message: str) -> Located:
+        marks = (self.key_marks, self.value_marks) if key else (self.value_marks, self.key_marks)
+        probe = tuple(path)
+        while True:
+            for table in marks:
+                if probe in table:
+                    mark = table[probe]
+                    return Located(getattr(mark, "file", self.file), mark[0], mark[1], tuple(path), message)
+            if not probe:
+                return Located(self.file, 1, 1, tuple(path), message)
+            probe = probe[:-1]
+
+    def sub(self, path: DataPath) -> "XmlLocatedData":
+        section = super().sub(path)
+        return XmlLocatedData(section.file, section.data, section.key_marks, section.value_marks)
 
 
 @dataclass(frozen=True)
@@ -57,7 +83,8 @@ class _Reader:
         self.errors: list[Located] = []
         self.key_marks: dict[DataPath, Position] = {}
         self.value_marks: dict[DataPath, Position] = {}
-        self.trees: dict[str, XmlElement] = {}
+        self.trees: dict[str, XmlElement] = {}  # every <BehaviorTree>, this file's and its includes'
+        self.own: list[str] = []  # the IDs of this file's own
         self.subtrees: dict[str, Any] = {}  # document subtree name -> its root node
         self.variants: dict[str, list[str]] = {}  # BehaviorTree ID -> its document subtree names
         self.count = 0
@@ -65,7 +92,8 @@ class _Reader:
     # ------------------------------------------------------------------ helpers
 
     def error(self, position: Position, path: DataPath, message: str) -> None:
-        self.errors.append(Located(self.file, position[0], position[1], path, message))
+        """A message at ``position`` (a :class:`~.xml_source.Mark`: in the file it carries)."""
+        self.errors.append(Located(getattr(position, "file", self.file), position[0], position[1], path, message))
 
     def mark(self, path: DataPath, position: Position) -> None:
         self.key_marks.setdefault(path, position)
@@ -96,14 +124,9 @@ class _Reader:
         if root.tag != "root":
             self.error(root.position, (), f"a BehaviorTree.CPP tree file has one <root> element (found <{root.tag}>)")
             raise ConfigError(self.errors)
-        for element in root.children:
-            if element.tag == "BehaviorTree":
-                self._index(element)
-            elif element.tag in ("Include", "Import"):
-                self.error(element.position, (), f"<{element.tag}> is not supported: write the subtrees in this file")
-            elif element.tag not in _SKIPPED:
-                self.error(element.position, (), f"unexpected <{element.tag}> in <root>: it holds <BehaviorTree> "
-                                                 f"elements (and a <TreeNodesModel>)")
+        found = tree_files(root, self.file)  # this file's <BehaviorTree>s and those of the files it includes
+        self.errors.extend(found.errors)
+        self.trees, self.own = found.trees, found.own
         main = self._main()
         tree: dict[str, Any] = {}
         if main is not None:
@@ -113,24 +136,15 @@ class _Reader:
             raise ConfigError(self.errors)
         if self.subtrees:
             tree["subtrees"] = self.subtrees
-        return LocatedData(self.file, {"tree": tree}, self.key_marks, self.value_marks)
-
-    def _index(self, element: XmlElement) -> None:
-        tree_id = element.attrib.get("ID")
-        if not tree_id:
-            self.error(element.position, (), "a <BehaviorTree> needs an ID")
-        elif tree_id in self.trees:
-            self.error(element.attr_position("ID"), (), f"two <BehaviorTree> elements have the ID {tree_id!r}")
-        else:
-            self.trees[tree_id] = element
+        return XmlLocatedData(self.file, {"tree": tree}, self.key_marks, self.value_marks)
 
     def _main(self) -> str | None:
         main = self.root.attrib.get("main_tree_to_execute")
         if main is None:
-            if len(self.trees) == 1:
-                return next(iter(self.trees))
+            if len(self.own) == 1:  # the file's own tree; those of the files it includes are its subtrees
+                return self.own[0]
             self.error(self.root.position, (), "main_tree_to_execute is needed: the file has "
-                                               f"{len(self.trees)} <BehaviorTree> elements" if self.trees else
+                                               f"{len(self.own)} <BehaviorTree> elements" if self.own else
                        "the file has no <BehaviorTree>")
             return None
         if main not in self.trees:
@@ -143,6 +157,8 @@ class _Reader:
         close = difflib.get_close_matches(tree_id, list(self.trees), n=1, cutoff=0.6)
         if close:
             return message + f"; did you mean {close[0]!r}?"
+        if any(tree.file != self.file for tree in self.trees.values()):
+            return message + f"; the file and those it includes have {', '.join(self.trees)}"
         return message + (f"; the file has {', '.join(self.trees)}" if self.trees else "")
 
     def body(self, tree: XmlElement, path: DataPath, scope: _Scope, stack: tuple[str, ...]) -> Any:

@@ -4,6 +4,9 @@ ElementTree forgets where elements stood; this reads with expat directly and kee
 each element, its line and column and those of each attribute. Files that would hang or
 crash a reader are refused with a located message: a ``<!DOCTYPE>`` (entity expansion),
 nesting deeper than :data:`MAX_DEPTH`, files over :data:`~earthcut.model.yamlfile.MAX_FILE_BYTES`.
+
+Each element knows its file too (a tree may include other files, :mod:`.xml_include`): its
+positions are :class:`Mark` s, a ``(line, column)`` that carries the file it is in.
 """
 
 from __future__ import annotations
@@ -21,9 +24,23 @@ MAX_DEPTH = 100
 Position = tuple[int, int]  # 1-based line and column
 
 
+class Mark(tuple):
+    """A position ``(line, column)`` (it is that tuple) in ``file``: marks of a tree read from several files."""
+
+    file: str
+
+    def __new__(cls, file: str, line: int, column: int) -> "Mark":
+        mark = super().__new__(cls, (line, column))
+        mark.file = file
+        return mark
+
+    def __getnewargs__(self) -> tuple[str, int, int]:  # type: ignore[override]  # copy and pickle
+        return self.file, self[0], self[1]
+
+
 @dataclass
 class XmlElement:
-    """One element: tag, attributes (in file order), children, and where each stands."""
+    """One element: tag, attributes (in file order), children, where each stands, and the file it is in."""
 
     tag: str
     attrib: dict[str, str]
@@ -31,13 +48,19 @@ class XmlElement:
     column: int
     attr_positions: dict[str, Position] = field(default_factory=dict)
     children: list["XmlElement"] = field(default_factory=list)
+    file: str = ""
 
     @property
-    def position(self) -> Position:
-        return self.line, self.column
+    def position(self) -> Mark:
+        return Mark(self.file, self.line, self.column)
 
-    def attr_position(self, name: str) -> Position:
-        return self.attr_positions.get(name, self.position)
+    def attr_position(self, name: str) -> Mark:
+        return Mark(self.file, *self.attr_positions.get(name, (self.line, self.column)))
+
+    @property
+    def where(self) -> str:
+        """``FILE:LINE:COL`` of the element."""
+        return f"{self.file}:{self.line}:{self.column}"
 
 
 class _Refused(Exception):
@@ -73,7 +96,7 @@ def parse_xml(text: str, file: str) -> XmlElement:
         line, column = parser.CurrentLineNumber, parser.CurrentColumnNumber + 1
         names, values = attributes[0::2], attributes[1::2]
         element = XmlElement(tag, dict(zip(names, values)), line, column,
-                             _attribute_positions(data, parser.CurrentByteIndex, names, line, column))
+                             _attribute_positions(data, parser.CurrentByteIndex, names, line, column), file=file)
         (stack[-1].children if stack else roots).append(element)
         stack.append(element)
 
