@@ -103,14 +103,15 @@ class LocatedData:
     value_marks: Marks = field(default_factory=dict)
 
     def locate(self, path: DataPath, *, key: bool = False, message: str) -> Located:
-        """A message at ``path``; falls back to the nearest enclosing place that exists."""
+        """A message at ``path``; falls back to the nearest enclosing place that exists. A mark that carries
+        its own ``file`` (a tree read from several XML files: its includes) locates the message there."""
         marks = (self.key_marks, self.value_marks) if key else (self.value_marks, self.key_marks)
         probe = tuple(path)
         while True:
             for table in marks:
                 if probe in table:
-                    line, column = table[probe]
-                    return Located(self.file, line, column, tuple(path), message)
+                    mark = table[probe]
+                    return Located(getattr(mark, "file", self.file), mark[0], mark[1], tuple(path), message)
             if not probe:
                 return Located(self.file, 1, 1, tuple(path), message)
             probe = probe[:-1]

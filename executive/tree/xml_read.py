@@ -20,7 +20,8 @@ The XML side follows BehaviorTree.CPP and py_trees' parser (:mod:`py_trees.parse
 * ``<include path="subtrees/drive.xml"/>`` (BehaviorTree.CPP v4; py_trees' ``<Import src>`` and
   ``<Include file>`` too), a direct child of ``<root>``, makes the included file's ``<BehaviorTree>``
   elements known as if written here (:mod:`.xml_include` says the rules); a mistake in an included
-  file is located in it (the document's marks carry their files: :class:`XmlLocatedData`).
+  file is located in it (the document's marks carry their files: :class:`~.xml_source.Mark`, which
+  :meth:`LocatedData.locate <earthcut.model.yamlfile.LocatedData.locate>` honours).
 """
 
 from __future__ import annotations
@@ -43,29 +44,6 @@ from .xml_include import tree_files
 from .xml_source import Position, XmlElement, parse_xml, read_xml
 from .xml_values import flow_value, is_key_text, key_of, text_value
 
-
-
-class XmlLocatedData(LocatedData):
-    """The located tree document of an XML tree, whose marks may be in several files (its includes).
-
-    Each mark is a :class:`~.xml_source.Mark`, which carries its file: a message is located in the file of
-    the mark it finds (``file``, the including one, where a mark has none)."""
-
-    def locate(self, path: DataPath, *, key: bool = False, message: str) -> Located:
-        marks = (self.key_marks, self.value_marks) if key else (self.value_marks, self.key_marks)
-        probe = tuple(path)
-        while True:
-            for table in marks:
-                if probe in table:
-                    mark = table[probe]
-                    return Located(getattr(mark, "file", self.file), mark[0], mark[1], tuple(path), message)
-            if not probe:
-                return Located(self.file, 1, 1, tuple(path), message)
-            probe = probe[:-1]
-
-    def sub(self, path: DataPath) -> "XmlLocatedData":
-        section = super().sub(path)
-        return XmlLocatedData(section.file, section.data, section.key_marks, section.value_marks)
 
 
 @dataclass(frozen=True)
@@ -136,7 +114,7 @@ class _Reader:
             raise ConfigError(self.errors)
         if self.subtrees:
             tree["subtrees"] = self.subtrees
-        return XmlLocatedData(self.file, {"tree": tree}, self.key_marks, self.value_marks)
+        return LocatedData(self.file, {"tree": tree}, self.key_marks, self.value_marks)
 
     def _main(self) -> str | None:
         main = self.root.attrib.get("main_tree_to_execute")
