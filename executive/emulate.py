@@ -53,6 +53,7 @@ def emulate(path: str | Path, *, port: int, sensor_port: int, seed: int = 0, dur
     def after_step() -> None:
         for scan in emulator.sensors.scans():
             stream.publish(scan)
+        stream.publish_truth()
         stream.service()
 
     print(f"{READY} {mission.name} ready: can socketcand {hub.host}:{hub.port} channel earthcut; "

@@ -14,7 +14,11 @@ uint8 (H, W); or ``"none": true``), ``truth`` (``time``, ``base``, ``moving_base
 backend -> emulator ``stereo?`` and ``truth?`` (``"terrain": bool``). The emulator answers
 requests between its steps, on its own thread (the simulator is never touched
 concurrently); a stereo pair is taken there and rendered from a copy on the camera's own
-thread, so the emulated machine does not pause for it.
+thread, so the emulated machine does not pause for it. The true joint state is also pushed
+unasked (``truth`` with ``"pushed": true``, no terrain) every :data:`TRUTH_PERIOD_S` of machine
+time: the executive records it after every tick for the report (its tracking error), and a round
+trip each tick cost it ~11 ms of a 100 ms tick (the answer waits for the emulator's next step);
+the pushed state is at most that period (and the loopback's latency) old.
 The truth is for the report only (the backend's ``ground_truth()`` / ``true_state()``).
 """
 
@@ -41,6 +45,8 @@ from earthcut.model.messages import CameraIntrinsics, MachineState
 from .sensor_link import RawScan, RawStereo
 
 DEFAULT_PORT = 29537
+#: machine time between two pushed true states: how old the report's truth may be (a fifth of a tick)
+TRUTH_PERIOD_S = 0.02
 _LEN = struct.Struct(">I")
 
 
@@ -94,6 +100,7 @@ class SensorStreamServer:
         self._client: socket.socket | None = None
         self._lock = threading.Lock()
         self._requests: queue.Queue[tuple[socket.socket, dict[str, Any]]] = queue.Queue()
+        self._pushed_at: float | None = None  # machine time of the last pushed truth
         self._camera = ThreadPoolExecutor(max_workers=1, thread_name_prefix="earthcut-emulated-camera")
         threading.Thread(target=self._accept, name="earthcut-sensor-stream", daemon=True).start()
 
@@ -123,6 +130,20 @@ class SensorStreamServer:
         try:
             send_message(client, {"kind": "scan", "sensor": scan.sensor, "time": scan.time},
                          {"points": scan.points.astype(np.float32)}, self._lock)
+        except OSError:
+            self._client = None
+
+    def publish_truth(self) -> None:
+        """Push the true joint state, when :data:`TRUTH_PERIOD_S` of machine time has passed since the last."""
+        client = self._client
+        if client is None:
+            return
+        now = float(self.sim.true_state().time)
+        if self._pushed_at is not None and now < self._pushed_at + TRUTH_PERIOD_S - 1e-9:
+            return
+        self._pushed_at = now
+        try:
+            self._truth(client, False, pushed=True)
         except OSError:
             self._client = None
 
@@ -159,11 +180,11 @@ class SensorStreamServer:
         except OSError:
             pass
 
-    def _truth(self, client: socket.socket, terrain: bool) -> None:
+    def _truth(self, client: socket.socket, terrain: bool, pushed: bool = False) -> None:
         state = self.sim.true_state()
         b = state.base
         header: dict[str, Any] = {"kind": "truth", "time": state.time, "base": [b.x, b.y, b.z, b.yaw],
-                                  "moving_base": bool(state.moving_base)}
+                                  "moving_base": bool(state.moving_base), "pushed": pushed}
         arrays = {"q": state.q, "q_rate": state.q_rate, "pressures": state.pressures}
         if terrain:
             truth = self.sim.ground_truth()
@@ -230,6 +251,8 @@ class StreamSensors:
         self._timeout = request_timeout
         self._scans: deque[RawScan] = deque(maxlen=64)
         self._answers: queue.Queue[tuple[dict[str, Any], dict[str, np.ndarray]]] = queue.Queue()
+        #: the latest true state the emulator pushed (header, arrays); replaced whole by the reader thread
+        self._pushed_truth: tuple[dict[str, Any], dict[str, np.ndarray]] | None = None
         self._send_lock, self._request_lock = threading.Lock(), threading.Lock()
         self.connected = True
         threading.Thread(target=self._read, name="earthcut-sensor-client", daemon=True).start()
@@ -243,6 +266,8 @@ class StreamSensors:
                     self.to_local.seen(stamp)
                     self._scans.append(RawScan(header["sensor"], self.to_local(stamp),
                                                arrays["points"].astype(np.float64)))
+                elif header["kind"] == "truth" and header.get("pushed"):
+                    self._pushed_truth = (header, arrays)
                 else:
                     self._answers.put((header, arrays))
         except (ConnectionError, OSError, ValueError):
@@ -280,6 +305,10 @@ class StreamSensors:
                             moving_base=bool(header["moving_base"]))
 
     def true_state(self) -> MachineState | None:
+        """The latest true state the emulator pushed (no round trip); asked for until one has come."""
+        pushed = self._pushed_truth
+        if pushed is not None:
+            return self._state(*pushed)
         answer = self._ask({"kind": "truth?", "terrain": False})
         return None if answer is None else self._state(*answer)
 
