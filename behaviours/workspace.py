@@ -17,6 +17,7 @@ import numpy as np
 from py_trees.common import Status
 from pydantic import Field
 
+from earthcut.model.bodies import BoxSet
 from earthcut.model.grid import HeightMap
 from earthcut.model.stopping import STOPPING_TIME, stopping_margins
 from earthcut.model.zones import Intrusion, SiteZones, intrusions
@@ -65,7 +66,9 @@ class WithinWorkspace(Leaf):
                               f"{name} cylinder at {q[1 + i]:.3f} m, stroke {machine.length_min[i]:.3f}.."
                               f"{machine.length_max[i]:.3f} m")
         state = estimated_state(self)  # the boxes on the filtered state: the swing encoder's noise is degrees
-        entry = self._zone_entry(np.asarray(state.q, dtype=float), state.base)
+        q_estimate = np.asarray(state.q, dtype=float)
+        boxes = machine.body_boxes(q_estimate, state.base)  # once a tick, for the zones and the ground
+        entry = self._zone_entry(q_estimate, state.base, boxes)
         if entry is not None:
             return self._fail(TaskError.ZONE_ENTERED, entry.sentence())
         try:
@@ -73,13 +76,13 @@ class WithinWorkspace(Leaf):
         except KeyError:
             estimate = None
         if estimate is not None:
-            depth, part = self._deepest(estimate, np.asarray(state.q, dtype=float), state.base)
+            depth, part = self._deepest(estimate, boxes)
             if depth > self.config.ground_penetration:
                 return self._fail(TaskError.BODY_IN_GROUND, f"{part} {depth:.2f} m below the mapped ground")
         self.feedback_message = "within strokes, clear of the ground and of the zones"
         return Status.SUCCESS
 
-    def _zone_entry(self, q: np.ndarray, base) -> Intrusion | None:
+    def _zone_entry(self, q: np.ndarray, base, boxes: BoxSet) -> Intrusion | None:
         """The worst zone a body box comes within its stopping distance of, or None (also with no zones)."""
         try:
             zones: SiteZones | None = self.read("zones")
@@ -88,15 +91,13 @@ class WithinWorkspace(Leaf):
         if zones is None or zones.empty:
             return None
         machine = self.context.require_machine()
-        boxes = machine.body_boxes(q, base)
         time = self.config.stopping_time
-        found = intrusions(zones, boxes, stopping_margins(machine, q, base, time, boxes),
-                           stopping_margins(machine, q, base, time, boxes, vertical=True))
+        down = stopping_margins(machine, q, base, time, boxes, vertical=True) if zones.services else None
+        found = intrusions(zones, boxes, stopping_margins(machine, q, base, time, boxes), down)
         return found[0] if found else None
 
-    def _deepest(self, estimate: HeightMap, q: np.ndarray, base) -> tuple[float, str]:
+    def _deepest(self, estimate: HeightMap, boxes: BoxSet) -> tuple[float, str]:
         """Largest depth of a checked part's corners (and bottom-face centre) below the map, and which part."""
-        boxes = self.context.require_machine().body_boxes(q, base)
         keep = [i for i, n in enumerate(boxes.names) if n in CHECKED_PARTS]
         corners = boxes.corners()[keep]  # (B, 8, 3)
         points = np.concatenate([corners, corners.mean(axis=1, keepdims=True)], axis=1)

@@ -189,12 +189,12 @@ def mission_document(base: dict[str, Any], run: Run, sweep: LoadedSweep) -> dict
     """The run's mission: ``base`` (the mission file's data) with the run's values set; :class:`PathProblem`
     where an axis's path leads nowhere (its argument: a list of (axis, what is wrong))."""
     document = copy.deepcopy(base)
-    if any(axis_parts(axis)[:1] == ("machine",) and len(axis_parts(axis)) > 1 for axis, _, _ in run.mission_axes()):
+    into_machine = [axis for axis, _, _ in run.mission_axes() if axis_parts(axis)[0] == "machine" and "." in axis]
+    if into_machine:
         try:
             inline_machine(document, run.mission.parent)
         except PathProblem as exc:
-            raise PathProblem([(axis, str(exc)) for axis, _, _ in run.mission_axes()
-                               if axis_parts(axis)[:1] == ("machine",)]) from None
+            raise PathProblem([(axis, str(exc)) for axis in into_machine]) from None
     if sweep.spec.max_duration_s is not None:
         set_at(document, ("executive", "max_duration_s"), sweep.spec.max_duration_s)
     problems = []
