@@ -1,4 +1,7 @@
-"""Machine-model benchmark: forward kinematics and Jacobians in bulk (planners evaluate 100k+)."""
+"""Machine-model benchmark: forward kinematics and Jacobians in bulk (planners evaluate 100k+), and the
+per-tick zone check of ``WithinWorkspace?`` (the body boxes at one pose, their stopping margins and
+their clearance to an exclusion zone, an overhead line and a buried service), beside the body boxes
+alone as its reference."""
 
 from __future__ import annotations
 
@@ -6,6 +9,8 @@ import numpy as np
 
 from earthcut.bench import timed
 from earthcut.model import load_machine
+from earthcut.model.stopping import stopping_margins
+from earthcut.model.zones import BuriedService, ExclusionZone, OverheadLine, SiteZones, intrusions
 
 
 def run(quick: bool = False) -> dict[str, float]:
@@ -27,6 +32,21 @@ def run(quick: bool = False) -> dict[str, float]:
     boxes = machine.body_boxes(q[0])
     points = rng.uniform([-20, -20, -2], [20, 20, 8], (130_000, 3))
     reject_med, reject_p99, _ = timed(lambda: boxes.contains(points), repeats)
+    zones = SiteZones(exclusions=(ExclusionZone("skip", np.array([[-5.5, -6.8], [-3.0, -6.8], [-3.0, -4.5],
+                                                                  [-5.5, -4.5]])),),
+                      lines=(OverheadLine("line", np.array([[6.5, -15.0, 17.0], [6.5, 15.0, 17.0]]), 4.0),),
+                      services=(BuriedService("pipe", np.array([[5.0, -1.0], [9.0, -1.0], [9.0, 1.0], [5.0, 1.0]]),
+                                              1.5),))
+    pose = q[0]
+
+    def zone_check() -> None:
+        at = machine.body_boxes(pose)
+        intrusions(zones, at, stopping_margins(machine, pose, boxes=at),
+                   stopping_margins(machine, pose, boxes=at, vertical=True))
+
+    ticks = 50 if quick else 300
+    zone_med, zone_p99, _ = timed(zone_check, ticks)
+    box_med, _, _ = timed(lambda: machine.body_boxes(pose), ticks)
     return {
         "model.fk_jacobian_100k_ms": fk_jac_med,
         "model.fk_jacobian_100k_p99_ms": fk_jac_p99,
@@ -36,4 +56,7 @@ def run(quick: bool = False) -> dict[str, float]:
         "model.cylinder_lengths_of_angles_100k_ms": timed(lambda: kin.cylinder_lengths(theta), repeats)[0],
         "model.body_box_rejection_130k_ms": reject_med,
         "model.body_box_rejection_130k_p99_ms": reject_p99,
+        "model.zone_check_tick_ms": zone_med,
+        "model.zone_check_tick_p99_ms": zone_p99,
+        "model.body_boxes_one_pose_ms": box_med,
     }
