@@ -105,6 +105,11 @@ def input_problem(current: HeightMap, base: BasePose, swing: float,
     return None
 
 
+def best_volume(attempt: ProfileAttempt | None) -> float:
+    """The volume of an attempt's cut, 0 for none."""
+    return 0.0 if attempt is None or attempt.profile is None else float(attempt.profile.volume)
+
+
 class ExcavationPlanner(PlanningPlugin):
     """Normal digging by DFS, tip grading along the target, A* for the other phases."""
 
@@ -170,7 +175,7 @@ class ExcavationPlanner(PlanningPlugin):
 
         if selection.kind == ProfileKind.NORMAL:
             assert selection.attack is not None
-            attempt = self.normal_cut(plane, selection.attack, selection.r_near)
+            attempt = self.stretch_cut(plane, selection.attacks or (selection.attack,), selection.r_near)
             if attempt.profile is None:
                 fallback = grading()
                 if fallback.profile is not None:
@@ -205,6 +210,28 @@ class ExcavationPlanner(PlanningPlugin):
             here = swing == value
             out[here] = mask[plane.bin_of(radius[here])] & (radius[here] <= plane.r[-1])
         return out
+
+    def stretch_cut(self, plane: ExcavationPlane, attacks: Sequence[tuple[float, float]],
+                    r_near: float) -> ProfileAttempt:
+        """The normal-digging cut of the farthest stretch that gives one worth a cycle (:meth:`normal_cut` at each
+        point of attack, farthest first): the first that takes at least a sliver, else the largest. A stretch
+        whose cut is none or a sliver (below ``sliver_volume`` of a bucketful: at the edge of the workspace, beyond
+        the share's edge) gives way to the next."""
+        sliver = self.config.sliver_volume * self.machine.bucket_capacity
+        best: ProfileAttempt | None = None
+        for i, attack in enumerate(attacks):
+            attempt = self.normal_cut(plane, attack, r_near)
+            if i > 0 and attempt.profile is not None:
+                attempt = ProfileAttempt(attempt.profile, f"stretch at r = {attack[0]:.2f} m: the farther one at "
+                                                          f"{attacks[0][0]:.2f} m gives {best_volume(best):.2f} m^3"
+                                                          + (f" ({attempt.reason})" if attempt.reason != "ok" else ""))
+            if attempt.profile is not None and attempt.profile.volume >= sliver:
+                return attempt
+            if best is None or (attempt.profile is not None
+                                and (best.profile is None or attempt.profile.volume > best.profile.volume)):
+                best = attempt
+        assert best is not None
+        return best
 
     def normal_cut(self, plane: ExcavationPlane, attack: tuple[float, float], r_near: float) -> ProfileAttempt:
         """A normal-digging cut from the point of attack or, when none there fills the band, from nearer the cabin.

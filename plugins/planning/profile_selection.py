@@ -41,6 +41,10 @@ from .grading_line import grading_line, incline, ramp_start
 from .results import Outcome, ProfileKind, Selection
 
 
+#: Stretches of ground above the threshold a normal-digging cycle tries, farthest first.
+MAX_STRETCHES = 3
+
+
 def work_mask(plane: ExcavationPlane, reach: ReachTable, r_near: float, r_max: float | None,
               margin: float, arm: ArmModel | None = None, grading_angles: tuple[float, ...] = (),
               ramp: tuple[float, float] = (0.0, 0.0), offset: float = 0.0, toe: float = 0.0) -> np.ndarray:
@@ -121,10 +125,11 @@ def select_profile(plane: ExcavationPlane, reach: ReachTable, config: PlannerCon
     limit = config.hysteresis if previous == ProfileKind.TIP_GRADING and force is None else 0.0
     needed = config.min_normal_volume * capacity if min_volume is None else min_volume
     if high > limit and force != ProfileKind.TIP_GRADING:
-        attack = point_of_attack(plane, dig, reach, config.reach_margin, needed, width, can_attack)
-        if attack is not None:
+        attacks = attack_points(plane, dig, reach, config.reach_margin, needed, width, can_attack)
+        if attacks:
+            attack = attacks[0]
             return Selection(Outcome.OK, f"normal digging, attack at r = {attack[0]:.2f} m, z = {attack[1]:.2f} m",
-                             kind=ProfileKind.NORMAL, attack=attack, **common)
+                             kind=ProfileKind.NORMAL, attack=attack, attacks=tuple(attacks), **common)
     left = float(excess[dig].max()) > config.done_tolerance  # soil above the target in the dig interval
     if force == ProfileKind.NORMAL and left:
         return Selection(Outcome.NO_FEASIBLE_PROFILE, f"normal digging: no stretch above the threshold holding "
@@ -149,21 +154,33 @@ def select_profile(plane: ExcavationPlane, reach: ReachTable, config: PlannerCon
 def point_of_attack(plane: ExcavationPlane, mask: np.ndarray, reach: ReachTable, margin: float,
                     min_volume: float = 0.0, width: float = 1.0,
                     can_attack: Callable[[tuple[float, float]], bool] | None = None) -> tuple[float, float] | None:
-    """Farthest intersection of current and threshold lines within reach (paper Fig. 5b).
+    """Farthest intersection of current and threshold lines within reach (paper Fig. 5b): the first of
+    :func:`attack_points`, None when no stretch qualifies."""
+    points = attack_points(plane, mask, reach, margin, min_volume, width, can_attack, limit=1)
+    return points[0] if points else None
 
-    The ground above the threshold falls into stretches; the attack is at the far end of
-    the farthest stretch that holds at least ``min_volume`` of soil above the threshold
-    (small wedges a pass leaves behind are left to tip grading). The point's height is
-    the highest ground across the bucket width there, so the bucket arrives on, not in,
-    the ground. ``can_attack`` may reject a point (no penetrating pose of the bucket
-    reaches it, e.g. right in front of the machine); the next stretch is tried then.
-    None when no stretch qualifies.
+
+def attack_points(plane: ExcavationPlane, mask: np.ndarray, reach: ReachTable, margin: float,
+                  min_volume: float = 0.0, width: float = 1.0,
+                  can_attack: Callable[[tuple[float, float]], bool] | None = None,
+                  limit: int = MAX_STRETCHES) -> list[tuple[float, float]]:
+    """A point of attack per stretch of ground above the threshold, farthest stretch first (at most ``limit``).
+
+    The ground above the threshold falls into stretches; each attack is at the far end of a
+    stretch that holds at least ``min_volume`` of soil above the threshold (small wedges a
+    pass leaves behind are left to tip grading). The point's height is the highest ground
+    across the bucket width there, so the bucket arrives on, not in, the ground.
+    ``can_attack`` may reject a point (no penetrating pose of the bucket reaches it, e.g.
+    right in front of the machine); that stretch gives no point then. The planner digs the
+    farthest stretch whose cut is worth a cycle: a stretch at the edge of the workspace may
+    give only a sliver while the one in front of it holds a bucketful.
     """
     above = plane.current - plane.threshold
     reachable = plane.r <= np.nan_to_num(reach.limits(plane.current)[1] - margin, nan=-1.0)
     high = mask & (above > 0.0)
+    points: list[tuple[float, float]] = []
     if not high.any():
-        return None
+        return points
     # stretches: runs of bins above the threshold (gaps of up to 0.3 m bridged)
     idx = np.flatnonzero(high)
     breaks = np.flatnonzero(np.diff(idx) > max(int(round(0.3 / plane.dr)), 1))
@@ -184,8 +201,10 @@ def point_of_attack(plane: ExcavationPlane, mask: np.ndarray, reach: ReachTable,
             if reachable[k + 1] or r <= plane.r[k] + 0.5 * plane.dr:
                 point = (r, float(plane.at(plane.current_max, r)))
         if can_attack is None or can_attack(point):
-            return point
-    return None
+            points.append(point)
+            if len(points) >= limit:
+                break
+    return points
 
 
 def lowered(plane: ExcavationPlane, height: float) -> ExcavationPlane:

@@ -56,6 +56,8 @@ class Selection:
     grade_near: float = float("nan")  #: interval a tip-grading pass reaches [m]
     grade_far: float = float("nan")
     attack: tuple[float, float] | None = None  #: point of attack (r, z) for normal digging
+    #: a point of attack per stretch above the threshold, farthest first (``attack`` is the first)
+    attacks: tuple[tuple[float, float], ...] = ()
     soil_above_threshold: float = 0.0  #: volume [m^3] above the threshold line over the bucket width
     soil_above_target: float = 0.0  #: volume [m^3] above the target line over the bucket width
 

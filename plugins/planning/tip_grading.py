@@ -223,24 +223,27 @@ def plan_tip_grading(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfi
 
     A pass ends where the bucket, out of the soil and turning down a face (below a crest, or the
     batter beyond the share where a pass entered farthest out starts), would pour what it holds
-    (:func:`would_pour`). When that leaves it too little to be worth a cycle, the soil nearer gets a
-    pass of its own: the interval ends :data:`POUR_CLEARANCE` short of where it would pour and the
-    pass is planned again.
+    (:func:`would_pour`), or where it would leave the soil holding more than it keeps (at the top of
+    a steep face the bucket tilts too far to keep much). When that leaves it too little to be worth a
+    cycle — a pass entered on a finished bench that must end as it turns down the face below — the
+    soil nearer gets a pass of its own: the interval ends :data:`POUR_CLEARANCE` short of where the
+    pass had to end and the pass is planned again (entered on the face itself).
     """
-    attempt, poured_at = _grading_pass(arm, plane, config, search, r_near, r_far)
+    attempt, ended_at = _grading_pass(arm, plane, config, search, r_near, r_far)
     for _ in range(MAX_NEARER_PASSES):
-        if attempt.profile is not None or attempt.reason != UNREACHABLE_REST or poured_at is None:
+        if attempt.profile is not None or attempt.reason != UNREACHABLE_REST or ended_at is None:
             break
-        r_far = poured_at - POUR_CLEARANCE
+        r_far = min(ended_at, r_far) - POUR_CLEARANCE
         if r_far - r_near < 3 * plane.dr:
             break
-        attempt, poured_at = _grading_pass(arm, plane, config, search, r_near, r_far)
+        attempt, ended_at = _grading_pass(arm, plane, config, search, r_near, r_far)
     return attempt
 
 
 def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, search: CutSearch,
                   r_near: float, r_far: float) -> tuple[ProfileAttempt, float | None]:
-    """One pass over ``[r_near, r_far]``, and the radius where it had to end lest the bucket pour (None: it did
+    """One pass over ``[r_near, r_far]``, and, when it had to end early, the radius where (lest the bucket pour,
+    or, for a pass that then takes too little, where the bucket would leave the soil over-full; None: it did
     not)."""
     capacity = arm.machine.bucket_capacity
     v_hi = config.fill_band[1] * capacity
@@ -350,7 +353,7 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
                                      result.volume, result.envelope, result.expansions, True,
                                      float(volumes[k - 1]), grading=slice(n_ramp, k), cutting_angle=float(alpha))
         if _progress(plane, config, profile.envelope, arm.width) < MIN_PROGRESS:
-            return ProfileAttempt(None, UNREACHABLE_REST), poured_at
+            break  # backed off so far that the pass takes nothing: curling out earlier takes even less
         attempt = ProfileAttempt(profile, "ok")
         spill = _curl_spill(arm, plane, profile, k - 1, capacity)
         if spill <= POUR_MIN:
@@ -359,7 +362,10 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
             spilling = (spill, attempt)
     if spilling is not None:
         return spilling[1], None
-    return ProfileAttempt(None, f"no curl-out after the grading pass: {reason}"), None
+    if reason:
+        return ProfileAttempt(None, f"no curl-out after the grading pass: {reason}"), None
+    ended_at = poured_at if poured_at is not None else float(tip[end - 1, 0]) if end < len(path) else None
+    return ProfileAttempt(None, UNREACHABLE_REST), ended_at
 
 
 def _curl_spill(arm: ArmModel, plane: ExcavationPlane, profile: DiggingProfile, k: int, capacity: float) -> float:
