@@ -268,9 +268,51 @@ def check_plan(machine, case: Case, plan) -> Report:
         # says nothing of the cut)
         step = np.linalg.norm(np.diff(tips, axis=0), axis=1)
         if np.sum(step * (dev <= np.radians(1.5))) < 0.9 * np.sum(step):
-            rep.add("grading", f"cutting angle not constant while grading (median deviation "
-                               f"{np.degrees(np.median(dev)):.1f} deg)")
+            # not one angle: a pass may turn its angle where the target bends (round a steep face's toe), and
+            # nowhere else; measured on the target itself, not on the planner's grading line
+            site = kin.tip_position(cut_traj.q[g], base)[1:]
+            problem = turning_problem(machine, case.target, base, site, ang[1:], step)
+            if problem:
+                rep.add("grading", problem)
     return rep
+
+
+#: How far either side of a point the target must keep its slope for the point to be on a straight stretch [m].
+STRAIGHT_SPAN = 0.35
+
+
+def turning_problem(machine, target, base: BasePose, site: np.ndarray, angle: np.ndarray,
+                    step: np.ndarray) -> str | None:
+    """What is wrong with a grading pass whose cutting angle changes (None: nothing): within the machine's
+    cutting-angle range everywhere, changing by at most 3 deg between samples, and constant (within 1.5 deg
+    over 90 % of their length) along each straight stretch of the target — where its slope along the radius
+    is the same :data:`STRAIGHT_SPAN` before and after."""
+    lo, hi = machine.spec.bucket.cutting_angle  # rad
+    if angle.min() < lo - np.radians(0.5) or angle.max() > hi + np.radians(0.5):
+        return (f"turning pass: cutting angle {np.degrees(angle.min()):.1f}-{np.degrees(angle.max()):.1f} deg, "
+                f"outside the machine's {np.degrees(lo):.0f}-{np.degrees(hi):.0f} deg")
+    jumps = np.abs(np.diff(angle))
+    if jumps.size and jumps.max() > np.radians(3.0):
+        return f"turning pass: the cutting angle jumps {np.degrees(jumps.max()):.1f} deg between samples"
+    xy = site[:, :2]
+    radial = xy - np.array([base.x, base.y])
+    radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
+
+    def slope(offset: float) -> np.ndarray:
+        a, b = xy + radial * (offset - 0.02), xy + radial * (offset + 0.02)
+        return np.arctan2(heights(target, b[:, 0], b[:, 1]) - heights(target, a[:, 0], a[:, 1]), 0.04)
+
+    straight = (np.abs(slope(-STRAIGHT_SPAN) - slope(0.0)) < np.radians(1.0)) \
+        & (np.abs(slope(STRAIGHT_SPAN) - slope(0.0)) < np.radians(1.0))
+    # each straight stretch: a run of straight samples
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], straight.astype(int), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        run = slice(a, b)
+        dev = np.abs(angle[run] - np.median(angle[run]))
+        if np.sum(step[run] * (dev > np.radians(1.5))) > 0.1 * max(np.sum(step[run]), 1e-9) and np.sum(step[run]) > 0.1:
+            return (f"turning pass: the cutting angle changes on a straight stretch of the target (up to "
+                    f"{np.degrees(dev.max()):.1f} deg over {np.sum(step[run]):.2f} m)")
+    return None
 
 
 def toe_sag(target, base: BasePose, tip: np.ndarray) -> np.ndarray:

@@ -56,3 +56,40 @@ def test_the_shelf_on_a_60_deg_face_gets_a_grading_pass(machine, planner):
     below = heights(TARGET, tip[:, 0], np.zeros(len(tip))) - tip[:, 1]
     assert below.max() <= 0.02
     assert np.all(below[tip[:, 0] < 7.0] <= -0.015)
+
+
+def test_the_mound_at_a_60_deg_toe_is_graded_by_a_pass_that_turns_round_it(machine, planner):
+    """What the shelf's passes leave (face60's map after them): a mound in the toe, 0.3 m over the target where
+    the face meets the floor. No one cutting angle gets round that toe: on the face only 12-20 deg keep the
+    shell off the target, on the floor in front only 30-65 deg keep the heel out of the face. The pass turns
+    its angle round the toe — and only there — and its edge stays within the final tolerance of the target
+    through the toe (the rounding of the corner, docs/planning.md)."""
+    from test_planning_checker import turning_problem
+
+    xs, ys = GRID.centres()
+    target = heights(TARGET, xs, ys)
+    current = np.where(xs < 6.9, np.maximum(target, 0.62 * (xs - 6.0)), target)  # floor at 6.0 m to face at ~6.85 m
+    assert (current - target)[np.abs(xs - 6.5) < 0.05].max() > 0.25
+    start = machine.kinematics.ik_one(6.0, 4.0, np.radians(-160.0), np.pi / 2)
+    plan = planner.plan_cycle(HeightMap(GRID, current), TARGET, BasePose(), 0.0, start, (0.0, 6.5),
+                              kind=ProfileKind.TIP_GRADING)
+    assert plan.outcome == Outcome.OK and plan.kind == ProfileKind.TIP_GRADING, plan.message
+    profile = plan.profile
+    assert profile.volume > 0.1
+    q = profile.q[profile.grading]
+    site = machine.kinematics.tip_position(q, BasePose())
+    toe = (site[:, 0] > 6.2) & (site[:, 0] < 6.8)
+    assert toe.sum() > 5  # the pass goes round the toe
+    over = site[toe, 2] - heights(TARGET, site[toe, 0], site[toe, 1])
+    assert over.max() <= 0.10 and over.min() >= -0.02
+    # the cutting angle, from the model's own bucket outline: it changes round the toe, within the machine's
+    # range, and only there
+    outline = machine.bucket_outline(q)
+    pose = machine.kinematics.planar(q)
+    d = np.diff(pose.tip, axis=0)
+    bottom = outline[1:, 0] - outline[1:, 1]
+    angle = (np.arctan2(bottom[:, 1], bottom[:, 0]) - np.arctan2(d[:, 1], d[:, 0]) + np.pi) % (2 * np.pi) - np.pi
+    step = np.linalg.norm(d, axis=1)
+    moving = step > 1e-4
+    assert np.ptp(angle[moving]) > np.radians(5.0)  # it does turn
+    assert turning_problem(machine, TARGET, BasePose(), site[1:][moving], angle[moving], step[moving]) is None

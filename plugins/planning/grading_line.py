@@ -43,11 +43,33 @@ def half_width(offset: float, plane: ExcavationPlane) -> float:
     return max(4.0 * offset, plane.dr)
 
 
-def _mean(plane: ExcavationPlane, r: FloatArray, h: float) -> FloatArray:
-    """Moving average of the target over ``[r - h, r + h]`` (the target interpolated between bins)."""
-    n = max(int(np.ceil(h / plane.dr * _SAMPLES_PER_BIN)), 1)
-    u = np.linspace(-h, h, 2 * n + 1)
+def _mean(plane: ExcavationPlane, r: FloatArray, h: float | FloatArray) -> FloatArray:
+    """Moving average of the target over ``[r - h, r + h]`` (the target interpolated between bins; ``h`` one
+    width or one per radius)."""
+    n = max(int(np.ceil(float(np.max(h)) / plane.dr * _SAMPLES_PER_BIN)), 1)
+    u = np.linspace(-1.0, 1.0, 2 * n + 1) * np.asarray(h, dtype=float)[..., None]
     return plane.at(plane.target, r[..., None] + u).mean(axis=-1)
+
+
+#: The most a concave kink's rounding may leave in its corner [m] (above the grading offset).
+TOE_SAG = 0.05
+
+
+def toe_width(plane: ExcavationPlane, r: FloatArray, toe: float) -> FloatArray:
+    """Half width of the toe rounding at radii ``r``: ``toe``, narrowed where the target's slope rises by more
+    than one (a face steeper than 45 deg) so that the corner keeps at most :data:`TOE_SAG`.
+
+    Rounding a concave kink whose slope (rise over run) increases by ``dt`` over ``toe`` each side
+    leaves ``dt * toe / 4`` in the corner: 5 cm at a 45 deg toe with 0.2 m, 8.7 cm at 60 deg. Narrower
+    there, the line bends tighter than a bucket at one cutting angle can follow; a pass that turns its
+    angle round the toe can (:mod:`.turning_pass`), and each of its poses is checked against the face.
+    """
+    r = np.asarray(r, dtype=float)
+    eps = 0.02
+    def slope(at: FloatArray) -> FloatArray:
+        return (plane.at(plane.target, at + eps) - plane.at(plane.target, at - eps)) / (2 * eps)
+    rise = np.clip(slope(r + toe) - slope(r - toe), 0.0, None)  # concave: the slope rises away from the machine
+    return np.minimum(toe, 4.0 * TOE_SAG / np.maximum(rise, 1e-9))
 
 
 def _heights(plane: ExcavationPlane, offset: float, r: FloatArray, toe: float = 0.0) -> FloatArray:
@@ -62,7 +84,7 @@ def _heights(plane: ExcavationPlane, offset: float, r: FloatArray, toe: float = 
     h = half_width(offset, plane)
     mean = np.minimum(_mean(plane, r, h), _mean(plane, r, 0.5 * h))
     if toe > 0.5 * h:
-        mean = np.maximum(mean, _mean(plane, r, toe))
+        mean = np.maximum(mean, _mean(plane, r, np.maximum(toe_width(plane, r, toe), 0.5 * h)))
     return np.maximum(mean + offset, plane.at(plane.target, r))
 
 

@@ -74,14 +74,17 @@ def out_of_bend(travel: FloatArray, bins: NDArray[np.intp], run: NDArray[np.intp
     return int(run[straight[0]]) if straight.size else int(run[-1])
 
 
-def through_bends(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, alpha: float, radii: FloatArray,
-                   q: FloatArray, swing: float) -> FloatArray:
+def through_bends(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, alpha: float | FloatArray,
+                  radii: FloatArray, q: FloatArray, swing: float) -> FloatArray:
     """The pass's knots ``q`` at ``radii`` with knots added where the grading line bends (see
-    :func:`.grading_line.bend_radii`), if all of them are feasible; else ``q`` unchanged."""
+    :func:`.grading_line.bend_radii`), if all of them are feasible; else ``q`` unchanged. ``alpha``: the
+    cutting angle, one for the pass or one per knot (a pass that turns it, :mod:`.turning_pass`)."""
     fine = bend_radii(plane, config.grading_offset, radii, BEND_TURN, BEND_SPACING, config.toe_rounding)
     if len(fine) == len(radii):
         return q
     z, travel = grading_line(plane, config.grading_offset, fine, config.toe_rounding)
+    if np.ndim(alpha):  # radii run from the far end toward the cabin: interpolate on the way along
+        alpha = np.interp(-fine, -np.asarray(radii, dtype=float), np.asarray(alpha, dtype=float))
     q_fine, ok = feasible(arm, plane, config, fine, z, arm.bucket_angle_for(travel, alpha), swing)
     return q_fine if ok.all() else q
 

@@ -36,6 +36,7 @@ from .grading_poses import clear_of_ground, entry_ramp, feasible, out_of_bend, t
 from .normal_digging import ProfileAttempt
 from .results import DiggingProfile, ProfileKind
 from .swept_volume import path_envelope, removed_area
+from .turning_pass import turning_pass
 
 FloatArray = NDArray[np.float64]
 
@@ -213,6 +214,9 @@ POUR_CLEARANCE = 0.2
 #: edge is still in the soil as the bucket turns (a bucket curled out of the soil past its spill angle
 #: pours; at a crest the soil runs down the face).
 CURL_BACK_OFF = (0, 10, 25, 40)
+#: Soil [m^2 of the plane] a turning pass must take beyond the best constant-angle one to be chosen instead
+#: (0.03 m^3 over the bucket width): where one angle does the job the bucket keeps it.
+TURNING_GAIN = 0.02
 #: Passes tried after the first, each entered nearer than where the one before would pour.
 MAX_NEARER_PASSES = 2
 
@@ -294,11 +298,17 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
                 best = candidate
         if best is not None and best[0] >= float(owed.sum() * plane.dr) - 1e-4:
             break  # this pass takes everything that is left
+    if best is None or best[0] < float(owed[:first + 1].sum() * plane.dr) - 1e-4:
+        # no one angle gets round everything (the toe of a steep face): a pass that turns its angle may
+        turning = turning_pass(arm, plane, config, r, t, travel, owed, first, swing, line_travel, bins, cut_lo)
+        if turning is not None and (best is None or turning.covered > best[0] + TURNING_GAIN):
+            best = (turning.covered, turning.length, turning.alpha, turning.path, turning.n_ramp, turning.radii)
     if best is None:
         return ProfileAttempt(None, "no constant-cutting-angle pass along the target is feasible"), None
     if best[0] * arm.width < MIN_PROGRESS:
         return ProfileAttempt(None, UNREACHABLE_REST), None
     _, _, alpha, path, n_ramp, pass_r = best
+    start_angle = float(np.atleast_1d(alpha)[0])  # a turning pass's angle changes along it; this is where it starts
     path = np.concatenate([path[:n_ramp], through_bends(arm, plane, config, alpha, pass_r, path[n_ramp:], swing)])
     intended = arm.pose_of(path)
     path, tip, _ = refine(arm, path, intended.tip, intended.bucket_angle, swing, tol=REFINE_TOL)
@@ -338,7 +348,7 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
             volume = float(removed_area(plane.current, env, plane.dr) * arm.width)
             if volume <= v_hi:
                 profile = DiggingProfile(ProfileKind.TIP_GRADING, q, tips, volume, env, 0, True,
-                                         float(volumes[k - 1]), grading=slice(n_ramp, k), cutting_angle=float(alpha))
+                                         float(volumes[k - 1]), grading=slice(n_ramp, k), cutting_angle=start_angle)
         if profile is None:
             goal = CutGoal(aim=float(volumes[k - 1]), v_lo=0.0, v_hi=v_hi, r_end=0.0, r_curl=0.0, floor_margin=0.0,
                            drag_bins=np.array([0]), excess=np.zeros(1), volume_guided=False)
@@ -351,7 +361,7 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
             q[:, 0] = swing
             profile = DiggingProfile(ProfileKind.TIP_GRADING, q, np.concatenate([tip[:k - 1], result.tip]),
                                      result.volume, result.envelope, result.expansions, True,
-                                     float(volumes[k - 1]), grading=slice(n_ramp, k), cutting_angle=float(alpha))
+                                     float(volumes[k - 1]), grading=slice(n_ramp, k), cutting_angle=start_angle)
         if _progress(plane, config, profile.envelope, arm.width) < MIN_PROGRESS:
             break  # backed off so far that the pass takes nothing: curling out earlier takes even less
         attempt = ProfileAttempt(profile, "ok")
