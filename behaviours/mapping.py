@@ -201,14 +201,17 @@ class _MapCondition(Leaf):
 
 class WithinTolerance(_MapCondition):
     """SUCCESS when the map says |estimate - target| < tolerance over ``min_fraction`` of the share's cells
-    and, where a mean tolerance is set, the mean |error| over the share is within it.
+    and, where a mean or a 95th-percentile tolerance is set, the mean (the percentile) of |error| over the
+    share is within it.
 
     Not every cell: the map's own error on untouched ground (ranging noise, the swing
     encoder, occlusion) puts a few cells past any tight tolerance (docs/missions.md,
     ``tolerances.fraction``). The mean criterion (``tolerances.final_mean``) asks for a finish
-    the per-cell bound alone does not: a share whose every cell stands 5 cm high is within 10 cm.
-    It is dropped once the planner says it can do no more here (:mod:`.nothing_more`): another
-    cycle would not lower the mean, and the cells' criterion still decides — unless cuts from
+    the per-cell bound alone does not: a share whose every cell stands 5 cm high is within 10 cm;
+    the percentile criterion (``tolerances.final_p95``) one the mean does not: a strip along a toe
+    left 8 cm high is within 10 cm and barely moves the mean. Both are dropped once the planner
+    says it can do no more here (:mod:`.nothing_more`): another cycle would not lower them, and
+    the cells' criterion still decides — unless cuts from
     here stalled on hard ground (``HARD_GROUND``, the target already raised over each spot):
     then what the planner cannot take is left, and the check succeeds saying so, for the
     report's ``hard_ground`` to account for.
@@ -223,15 +226,20 @@ class WithinTolerance(_MapCondition):
                                                                      "[m]; default: the mission's "
                                                                      "tolerances.final_mean (none: no mean "
                                                                      "criterion)")
+        p95_tolerance: float | None = Field(None, gt=0, description="largest allowed 95th percentile of |error| "
+                                                                    "over the share [m]; default: the mission's "
+                                                                    "tolerances.final_p95 (none: no percentile "
+                                                                    "criterion)")
 
     def _limits(self) -> tuple[float, float]:
         tolerance = self._parameter_or_mission(self.config.tolerance, "final")
         return tolerance, tolerance
 
-    def _mean_limit(self) -> float | None:
-        if self.config.mean_tolerance is not None:
-            return float(self.config.mean_tolerance)
-        value = getattr(self._mission_tolerances(), "final_mean", None)
+    def _soft_limit(self, parameter: float | None, field: str) -> float | None:
+        """A finish criterion: the leaf's parameter, else the mission's ``tolerances.<field>``, else none."""
+        if parameter is not None:
+            return float(parameter)
+        value = getattr(self._mission_tolerances(), field, None)
         return None if value is None else float(value)
 
     def _base_index(self) -> int:
@@ -259,15 +267,21 @@ class WithinTolerance(_MapCondition):
                 return True
             self.feedback_message = f"{TaskError.TARGET_UNREACHABLE.tag()} {self.feedback_message}"
             return False
-        limit = self._mean_limit()
-        if limit is None or stats.mean_abs <= limit:
+        unmet = []
+        mean_limit = self._soft_limit(self.config.mean_tolerance, "final_mean")
+        if mean_limit is not None and not stats.mean_abs <= mean_limit:
+            unmet.append(f"mean |error| {stats.mean_abs * 100:.1f} cm (need {mean_limit * 100:.1f} cm)")
+        p95_limit = self._soft_limit(self.config.p95_tolerance, "final_p95")
+        if p95_limit is not None and not stats.p95_abs <= p95_limit:
+            unmet.append(f"95 % of |error| within {stats.p95_abs * 100:.1f} cm (need {p95_limit * 100:.1f} cm)")
+        if not unmet:
             return True
-        mean = f"mean |error| {stats.mean_abs * 100:.1f} cm (need {limit * 100:.1f} cm)"
+        finish = ", ".join(unmet)
         why = self._nothing_more()
         if why is None:
-            self.feedback_message += f"; {mean}"
+            self.feedback_message += f"; {finish}"
             return False
-        self.feedback_message += f"; {mean} stands: {why}"
+        self.feedback_message += f"; {finish} stands: {why}"
         return True
 
 

@@ -165,7 +165,8 @@ class ScriptedMapper(Plugin):
         below, above = tolerance if isinstance(tolerance, tuple) else (tolerance, tolerance)
         e = self.world.excess - self.world.map_blind
         within = 1.0 if -below <= e <= above else 0.0
-        return ErrorStats(e, e, e, e, max(e, 0.0), 0.0, within, 1.0, 100, (below, above), mean_abs=abs(e))
+        return ErrorStats(e, e, e, e, max(e, 0.0), 0.0, within, 1.0, 100, (below, above), mean_abs=abs(e),
+                          p95_abs=abs(e))
 
 
 class ScriptedPlanner(Plugin):

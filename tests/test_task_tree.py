@@ -86,10 +86,10 @@ def test_digging_ends_when_the_planner_can_do_no_more_and_the_map_is_within(miss
     assert said and "can do no more" in said[0] and "NOTHING_TO_DIG" in said[0]
 
 
-def _with_final_mean(tmp_path, value: float):
+def _with_final_mean(tmp_path, value: float, field: str = "final_mean"):
     text = open("missions/quick.yaml").read()
     for old, new in (("machine: hx300", "machine: " + str(Path("missions/machines/hx300.yaml").resolve())),
-                     ("  final: 0.10", f"  final: 0.10\n  final_mean: {value}")):
+                     ("  final: 0.10", f"  final: 0.10\n  {field}: {value}")):
         assert old in text, old
         text = text.replace(old, new, 1)
     path = tmp_path / "final_mean.yaml"
@@ -117,6 +117,23 @@ def test_the_mean_tolerance_gives_way_when_the_planner_can_do_no_more(tmp_path):
     assert len(r.log.inspections) == 1 and world.excess == 0.05
     said = [t.feedback for t in r.outcome.history if t.node.endswith("WithinTolerance?") and t.new == "SUCCESS"]
     assert said and "mean |error| 5.0 cm (need 3.0 cm) stands: the planner can do no more here" in said[-1]
+
+
+def test_a_percentile_tolerance_keeps_digging_a_share_whose_every_cell_is_within(tmp_path):
+    """The same for ``final_p95``: 7 cm left everywhere (a toe strip left high, on the whole share) is within
+    10 cm but not within a 6 cm 95th percentile: one tip-grading cycle takes it down."""
+    world = SoilLevel(excess=0.07)
+    outcome, log, planner, _ = run(_with_final_mean(tmp_path, 0.06, "final_p95"), world)
+    assert outcome.status == "success"
+    assert planner.kinds == ["tip_grading"] and world.excess == 0.0
+
+
+def test_the_percentile_tolerance_gives_way_when_the_planner_can_do_no_more(tmp_path):
+    world = SoilLevel(excess=0.07)
+    r = run_scripted(_with_final_mean(tmp_path, 0.06, "final_p95"), world, 400.0, planner_fails_at=lambda base: True)
+    assert r.outcome.status == "success", r.outcome.reason
+    said = [t.feedback for t in r.outcome.history if t.node.endswith("WithinTolerance?") and t.new == "SUCCESS"]
+    assert said and "95 % of |error| within 7.0 cm (need 6.0 cm) stands: the planner can do no more" in said[-1]
 
 
 def test_the_guard_stops_the_machine_mid_phase(mission):

@@ -130,11 +130,15 @@ class Tolerances(_Strict):
         None, description="digging at a base location also needs the mean |error| over its share on the map at most "
                           "this [m] (a finish: `final` bounds each cell, this the whole surface), unless the planner "
                           "has nothing more it can dig there; default: no mean criterion")
+    final_p95: Positive | None = Field(
+        None, description="digging at a base location also needs the 95th percentile of |error| over its share on "
+                          "the map at most this [m] (a narrow strip, a toe, left high within `final` counts), unless "
+                          "the planner has nothing more it can dig there; default: no percentile criterion")
     tip_grading_threshold: Positive = Field(
         description="switch from normal digging to tip grading once the remaining |error| is below this [m]")
     inspection: InspectionCriteria = Field(default_factory=InspectionCriteria)
 
-    @field_validator("final_mean")
+    @field_validator("final_mean", "final_p95")
     @classmethod
     def _below_final(cls, value: float | None, info: ValidationInfo) -> float | None:
         final = info.data.get("final")

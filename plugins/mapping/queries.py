@@ -153,4 +153,5 @@ def error_stats(estimate: HeightMap, target: Target, polygon: ArrayLike,
         cells=int(error.size),
         tolerance=tol,
         mean_abs=float(np.abs(error).mean()),
+        p95_abs=float(np.percentile(np.abs(error), 95.0)),
     )

@@ -66,6 +66,7 @@ class ErrorStats:
     cells: int  # observed ROI cells the figures are over
     tolerance: tuple[float, float]  # (below, above) [m] allowed
     mean_abs: float = float("nan")  # m, mean |error|
+    p95_abs: float = float("nan")  # m, 95th percentile of |error|
 
     def met(self, min_coverage: float = 0.95, min_fraction: float = 1.0) -> bool:
         """Whether the map says the ROI is within tolerance (seen enough, enough cells within)."""
