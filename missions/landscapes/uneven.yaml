@@ -33,6 +33,7 @@ tolerances:
   tip_grading_threshold: 0.30
   final: 0.10
   final_mean: 0.03   # m: and a finish, 3 cm mean over each share on the map (the issue's goal)
+  final_p95: 0.06    # m: and 95 % of each share within 6 cm on the map (the issue's p95 goal)
   fraction: 0.98
   inspection: {max_mean_abs_error: 0.10, max_error_std: 0.08, min_coverage: 0.9}
 
