@@ -144,8 +144,22 @@ def _mound_cases(machine) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     return cases
 
 
+def _steep_face_cases() -> list[tuple[HeightMap, SlopeTerrain]]:
+    """A 60 deg face (toe 6.5 m out, 1 m high) with what normal digging left on it: a shelf 0.8 m high, and
+    later a mound in the toe (tests/test_planning_steep_face.py's scenes)."""
+    target = SlopeTerrain(kind="slope", angle=60.0, direction=0.0, toe=6.5, height=1.0)
+    bank = SlopeTerrain(kind="slope", angle=68.0, direction=0.0, toe=6.2, height=1.3)
+    grid = GridSpec.covering((-4.0, 12.0), (-4.0, 4.0), 0.1)
+    xs, ys = grid.centres()
+    z = heights(target, xs, ys)
+    shelf = np.maximum(z, np.where(xs < 7.1, np.minimum(heights(bank, xs, ys), 0.8), z))
+    mound = np.where(xs < 6.9, np.maximum(z, 0.62 * (xs - 6.0)), z)
+    return [(HeightMap(grid, shelf), target), (HeightMap(grid, mound), target)]
+
+
 def run(quick: bool = False) -> dict[str, float]:
     from earthcut.plugins.planning.planner import ExcavationPlanner
+    from earthcut.plugins.planning.results import ProfileKind
 
     machine = load_machine()
     planner = ExcavationPlanner(machine)
@@ -173,6 +187,13 @@ def run(quick: bool = False) -> dict[str, float]:
                 ratios.append(plan.expected_volume / machine.bucket_capacity)
                 if plan.profile.aim >= machine.bucket_capacity - 1e-9:  # enough soil: aiming at a full bucket
                     full_ratios.append(ratios[-1])
+    steep_ms = []
+    for current, target in _steep_face_cases():  # the shelf and the toe mound of a 60 deg face (turning passes)
+        def steep() -> None:
+            plane = planner.excavation_plane(current, target, BasePose(), 0.0)
+            selection = planner.select(plane, kind=ProfileKind.TIP_GRADING)
+            planner.plan_profile(plane, selection)
+        steep_ms.append(timed(steep, repeats, warmup=0)[0])
     search_ms = []
     for mound, q0, q1 in _mound_cases(machine):
         def search() -> None:
@@ -185,6 +206,7 @@ def run(quick: bool = False) -> dict[str, float]:
         "planning.astar_phase_median_ms": float(np.median(phase_ms)),
         "planning.astar_phase_p99_ms": float(np.percentile(phase_ms, 99)),
         "planning.astar_search_median_ms": float(np.median(search_ms)),
+        "planning.steep_face_profile_median_ms": float(np.median(steep_ms)),
         "planning.cycle_median_ms": float(np.median(cycle_ms)),
         "planning.volume_ratio_median": float(np.median(full_ratios)),
         "planning.volume_ratio_all_median": float(np.median(ratios)),

@@ -300,7 +300,8 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
             break  # this pass takes everything that is left
     if best is None or best[0] < float(owed[:first + 1].sum() * plane.dr) - 1e-4:
         # no one angle gets round everything (the toe of a steep face): a pass that turns its angle may
-        turning = turning_pass(arm, plane, config, r, t, travel, owed, first, swing, line_travel, bins, cut_lo)
+        turning = turning_pass(arm, plane, config, r, t, travel, owed, first, swing, line_travel, bins, cut_lo,
+                               to_beat=(best[0] if best is not None else 0.0) + TURNING_GAIN)
         if turning is not None and (best is None or turning.covered > best[0] + TURNING_GAIN):
             best = (turning.covered, turning.length, turning.alpha, turning.path, turning.n_ramp, turning.radii)
     if best is None:

@@ -85,9 +85,10 @@ def turn_steps(line_travel: FloatArray, bins: NDArray[np.intp], pad: int = BEND_
     return steps.astype(np.intp)[bins]
 
 
-def reachable_angles(ok: NDArray[np.bool_], start: int, angle: int,
+def reachable_angles(ok: NDArray[np.bool_], start: int, angle: int | list[int],
                      steps: NDArray[np.intp] | None = None) -> tuple[NDArray[np.bool_], int]:
-    """Per bin from ``start`` toward the cabin (index 0), the angles reachable from ``angle`` at ``start``
+    """Per bin from ``start`` toward the cabin (index 0), the angles reachable from ``angle`` (one or several) at
+    ``start``
     changing by at most ``steps[j]`` grid steps into bin ``j`` (one everywhere if not given), and the nearest
     bin reached.
 
@@ -131,25 +132,39 @@ def schedule(reach: NDArray[np.bool_], start: int, stop: int, start_angle: int) 
 
 def turning_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, r: FloatArray, z: FloatArray,
                  travel: FloatArray, owed: FloatArray, first: int, swing: float, line_travel: FloatArray,
-                 bins: NDArray[np.intp], lowest: float) -> TurningPass | None:
+                 bins: NDArray[np.intp], lowest: float, to_beat: float = 0.0) -> TurningPass | None:
     """The turning pass over bins ``0..first`` of a pass interval (``r``, ``z``: the grading line; ``travel``:
     its direction; ``owed``: soil above it per bin) that covers the most soil, the longer one on a tie; None
-    if no start can be entered."""
+    if no start can be entered or none covers more than ``to_beat`` [m^2] (what a constant-angle pass does).
+
+    Cheap where it cannot help: a line without a bend gives nothing a constant angle does not, and a start
+    is only entered (its ramps built) when the pass the angles allow from it could cover more."""
+    m = first + 1
+    steps = turn_steps(line_travel, bins[:m])
+    if not steps.any() or float(owed[:m].sum() * plane.dr) <= to_beat:
+        return None
     grid = angle_grid(config, lowest)
-    m, count = first + 1, len(grid)
+    count = len(grid)
     rr = np.repeat(r[:m], count)
     phi = arm.bucket_angle_for(np.repeat(travel[:m], count), np.tile(grid, m))
     q, ok = feasible(arm, plane, config, rr, np.repeat(z[:m], count), phi, swing)
     ok, q = ok.reshape(m, count), q.reshape(m, count, 4)
     # start angles: the grid angle nearest each configured grading angle, in the configured order
     preferred = list(dict.fromkeys(int(np.argmin(np.abs(grid - a))) for a in config.grading_angles))
-    steps = turn_steps(line_travel, bins[:m])
     best: TurningPass | None = None
     total = float(owed[:m].sum() * plane.dr)
     for start in np.arange(m - 1, -1, -3)[:START_TRIES]:
-        for g0 in preferred:
-            if not ok[start, g0]:
-                continue
+        beat = to_beat if best is None else max(to_beat, best.covered)
+        if float(owed[:start + 1].sum() * plane.dr) <= beat:
+            break  # starts nearer the cabin have even less soil before them
+        usable = [g for g in preferred if ok[start, g]]
+        if not usable:
+            continue
+        reach, stop = reachable_angles(ok, int(start), usable, steps)  # from every usable angle at once: a bound
+        stop = out_of_bend(line_travel, bins, np.arange(stop, start + 1))
+        if stop >= start or float(owed[stop:start + 1].sum() * plane.dr) <= beat:
+            continue
+        for g0 in usable:
             alpha0 = float(grid[g0])
             steepest = alpha0 - lowest
             ramps = list(dict.fromkeys(b for b in (min(config.entry_angle, steepest), steepest)
