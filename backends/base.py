@@ -115,11 +115,16 @@ class Backend(abc.ABC):
 
     @abc.abstractmethod
     def lidar_scans(self) -> list[LidarScan]:
-        """LiDAR revolutions completed since the last call (both sensors)."""
+        """LiDAR revolutions completed since the last call (both sensors).
+
+        ``pose`` is composed from the machine file's nominal mount and the measured ``q`` and ``base``; the
+        consumers re-pose each scan from its ``q``, ``base`` and the calibration's extrinsics
+        (:mod:`earthcut.model.calibration.extrinsics`, ``CalibrationLoaded?``), so a backend needs no calibration."""
 
     @abc.abstractmethod
     def capture_stereo(self) -> StereoPair | None:
-        """A stereo pair taken now (None if the camera cannot deliver one now)."""
+        """A stereo pair taken now (None if the camera cannot deliver one now); its ``pose_prior`` is the nominal
+        mount's at the measured ``q``, re-composed by the consumers from the calibration as a scan's pose is."""
 
     # -- acting
     @abc.abstractmethod

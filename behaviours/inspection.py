@@ -42,7 +42,7 @@ from py_trees.common import Status
 from pydantic import Field
 
 from earthcut.model.frames import wrap_angle
-from earthcut.model.inspection_pose import camera_pose, inspection_configuration
+from earthcut.model.inspection_pose import inspection_configuration
 from earthcut.model.messages import MachineState, StereoPair
 from earthcut.model.units import degrees
 from earthcut.plugins.inspection.base import InspectionCapture, InspectionPlugin, PoseSigma, Reconstruction
@@ -55,6 +55,7 @@ from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .plugin_gate import PluginFault
 from .reference_tracking import EndTolerance, ReferenceTracker, neutral
+from .sensor_poses import EXTRINSICS_PORT, leaf_extrinsics
 from .state import current_share, estimated_state
 
 
@@ -85,6 +86,7 @@ class Inspect(Leaf):
         "settings": Port(keys.INSPECTION, "the mission's inspection sweep (for parameters left out)"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
         "scans": Port(keys.LIDAR_SCANS, "LiDAR scans of this tick (recorded for LiDAR-based inspection)"),
+        "extrinsics": EXTRINSICS_PORT,
     }
     OUTPUT_PORTS = {
         "result": Port(keys.INSPECTION_RESULT, "error statistics of the reconstruction"),
@@ -233,8 +235,10 @@ class Inspect(Leaf):
         if pair is None:
             return
         machine = self.context.require_machine()
-        # the pose prior from the filtered joint state: the raw encoder is far noisier
-        prior = camera_pose(machine, np.asarray(state.q, dtype=float), state.base)
+        # the pose prior from the filtered joint state (the raw encoder is far noisier) and the calibration's
+        # extrinsics (the nominal ones give camera_pose's exactly)
+        prior = leaf_extrinsics(self).sensor_pose(machine, "stereo_camera", np.asarray(state.q, dtype=float),
+                                                  state.base)
         self._pairs.append(StereoPair(pair.time, pair.left, pair.right, pair.intrinsics, pair.baseline, prior,
                                       np.array(state.q, dtype=float)))
         self._next_capture += 1

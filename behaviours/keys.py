@@ -30,6 +30,7 @@ MACHINE_ESTIMATE = "/machine/estimate"  #: MachineState filtered by the joint-st
 MACHINE_COMMAND = "/machine/command"  #: the velocities last commanded (4,), for the estimator
 CYCLE_PLAN = "/cycle/plan"  #: the CyclePlan of the dig cycle under way
 CALIBRATION_SOURCE = "/calibration/source"  #: where the sensor extrinsics came from ("nominal" or a file)
+EXTRINSICS = "/calibration/extrinsics"  #: the sensor extrinsics (model.calibration.extrinsics.Extrinsics) poses use
 FINAL_MAP_ERROR = "/report/final_map_error"  #: ErrorStats of the map over the ROI when the task ended
 
 # What the executive writes before the first tick (earthcut.executive.mission.runtime.seed_blackboard): a
@@ -41,6 +42,7 @@ def _types() -> dict[str, Any]:
     """The data type of each key: a port's declared type where it names the key (others: object, any value)."""
     import numpy as np  # noqa: PLC0415
 
+    from earthcut.model.calibration.extrinsics import Extrinsics  # noqa: PLC0415
     from earthcut.model.dump_area import DumpArea  # noqa: PLC0415
     from earthcut.model.frames import BasePose  # noqa: PLC0415
     from earthcut.model.messages import LidarScan, MachineState  # noqa: PLC0415
@@ -49,7 +51,8 @@ def _types() -> dict[str, Any]:
 
     return {BASE_LOCATIONS: list[BasePose], BASE_LOCATION: BasePose, ROI: np.ndarray, DUMP_SITE: DumpArea,
             WORK_SHARES: list[WorkShare], LIDAR_SCANS: list[LidarScan], MACHINE_ESTIMATE: MachineState,
-            MACHINE_COMMAND: np.ndarray, LAST_SCAN_TIME: dict, CALIBRATION_SOURCE: str, ZONES: SiteZones}
+            MACHINE_COMMAND: np.ndarray, LAST_SCAN_TIME: dict, CALIBRATION_SOURCE: str, ZONES: SiteZones,
+            EXTRINSICS: Extrinsics}
 
 
 TYPES: dict[str, Any] = _types()

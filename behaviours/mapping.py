@@ -21,6 +21,7 @@ from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .plugin_gate import PluginFault
 from .nothing_more import nothing_more_to_dig
+from .sensor_poses import EXTRINSICS_PORT, posed_scans
 from .state import current_share, measured_state
 
 #: "no limit" on over-excavation when only the soil left above the target matters [m]
@@ -35,8 +36,9 @@ class UpdateLandscape(Leaf):
     configuration; every ``1 / rate_hz`` seconds of machine time it runs one filter
     update over what arrived (with the configurations swept since the last update, for
     the bucket-sweep prediction) and writes the estimate to its ``elevation`` port.
-    It never finishes by itself (RUNNING) — it lives beside the task. Scans and states are
-    posed from the relocalised crawler pose (the context's correction of odometry); from
+    It never finishes by itself (RUNNING) — it lives beside the task. Scans are posed from the
+    calibration's extrinsics (``extrinsics``, :mod:`.sensor_poses`; the backend's nominal poses re-composed from
+    each scan's configuration), then scans and states from the relocalised crawler pose (the context's correction of odometry); from
     the start of a drive until the relocalisation after it (``context.localised`` false)
     nothing is fused — scans posed from drifting odometry would smear the map — but the
     scans are still published, for ``MoveBase`` to register.
@@ -54,6 +56,7 @@ class UpdateLandscape(Leaf):
         "scan_times": Port(keys.LAST_SCAN_TIME, "newest scan time per LiDAR [s]"),
         "scans": Port(keys.LIDAR_SCANS, "the scans that arrived this tick (for leaves that record them)"),
     }
+    INPUT_PORTS = {"extrinsics": EXTRINSICS_PORT}
 
     class Config(LeafConfig):
         rate_hz: float = Field(5.0, gt=0, le=50, description="filter updates per second of machine time [Hz]")
@@ -85,7 +88,7 @@ class UpdateLandscape(Leaf):
         self._driving |= state.moving_base
         self._swept.append(np.asarray(state.q, dtype=float))
         correction = self.context.base_correction
-        arrived = [correction.scan(scan) for scan in backend.lidar_scans()]
+        arrived = [correction.scan(scan) for scan in posed_scans(self, backend.lidar_scans())]
         for scan in arrived:
             self._scans.append(scan)
             self._scan_times[scan.sensor] = max(scan.time, self._scan_times.get(scan.sensor, -np.inf))

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
-import yaml
 from py_trees.common import Status
 from pydantic import Field
 
+from earthcut.model.calibration.extrinsics import SENSORS, Extrinsics, ExtrinsicsError, load_extrinsics
 from earthcut.model.reach import reach, sample_outline
 from earthcut.model.terrain import heights
 
@@ -53,35 +54,41 @@ class BackendHealthy(Leaf):
 
 
 class CalibrationLoaded(Leaf):
-    """SUCCESS when the sensor extrinsics come from a readable calibration file, or from the machine file's
-    nominal mounts where the mission allows it (the default in simulation).
+    """SUCCESS when the sensor extrinsics come from a usable calibration file, or from the machine file's
+    nominal mounts where the mission allows it (the default in simulation); writes them to ``extrinsics``.
 
-    Writes where they came from to ``source`` (``"nominal"`` or the file's path) for the
-    report. A calibration file is a YAML mapping of sensor mount names to ``{xyz: [x, y, z],
-    rpy: [r, p, y]}`` (metres, degrees); every LiDAR and the stereo camera must be in it.
-    Applying a file's extrinsics to the machine model comes with the calibration issue;
-    until then a file is checked, reported, and the nominal mounts are still what the
-    plugins use — the report says so.
+    The extrinsics (:class:`~earthcut.model.calibration.extrinsics.Extrinsics`: each sensor's mount in its
+    link frame and the boom-angle offset) are what ``UpdateLandscape`` and ``Inspect`` compose the sensors'
+    poses from, re-posing the backend's scans and pairs before the mapping and inspection plugins see them.
+    ``source`` says where they came from (``"nominal"`` or the file's path) for the report. A file is either
+    what ``earthcut calibrate`` writes (its ``sensors_to_vehicle`` section; its ``machine`` must be the
+    mission's and each sensor on the machine file's link) or a YAML mapping of the sensors to
+    ``{xyz: [x, y, z], rpy: [r, p, y]}`` (metres, degrees; each mount in its link frame, no boom-angle offset);
+    both LiDARs and the stereo camera must be in it.
 
     Every tick (``allow_nominal`` unset: yes in simulation, no on a real-time backend):
 
     ==========================================  ===========================================
     the mission's ``calibration``               answer
     ==========================================  ===========================================
-    no file, nominal allowed                    ``source`` = "nominal"; SUCCESS
+    no file, nominal allowed                    ``source`` = "nominal", ``extrinsics`` the
+                                                machine file's; SUCCESS
     no file, nominal not allowed                FAILURE ``NO_CALIBRATION``
-    a file that cannot be read, is not YAML or  FAILURE ``BAD_CALIBRATION``, saying what
-    lacks a sensor's ``xyz``/``rpy``
-    a usable file                               ``source`` = its path; SUCCESS
+    a file that cannot be read, is not YAML,    FAILURE ``BAD_CALIBRATION``, saying what
+    lacks a sensor or its numbers, or was
+    calibrated on another machine
+    a usable file                               ``source`` = its path, ``extrinsics`` the
+                                                file's; SUCCESS
     ==========================================  ===========================================
     """
 
     condition = True
     summary = "sensor extrinsics from a calibration file, or nominal where allowed"
     INPUT_PORTS = {"calibration": Port(keys.CALIBRATION, "the mission's calibration section")}
-    OUTPUT_PORTS = {"source": Port(keys.CALIBRATION_SOURCE, "where the extrinsics came from")}
+    OUTPUT_PORTS = {"source": Port(keys.CALIBRATION_SOURCE, "where the extrinsics came from"),
+                    "extrinsics": Port(keys.EXTRINSICS, "the sensor extrinsics the leaves pose scans and pairs from")}
 
-    SENSORS = ("cabin_lidar", "boom_lidar", "stereo_camera")
+    SENSORS = SENSORS
 
     def update(self) -> Status:
         try:
@@ -92,18 +99,23 @@ class CalibrationLoaded(Leaf):
         allow_nominal = getattr(settings, "allow_nominal", None)
         if allow_nominal is None:
             allow_nominal = not self.context.require_backend().realtime
+        machine = self.context.require_machine()
         if path is None:
             if not allow_nominal:
                 return self._fail(TaskError.NO_CALIBRATION, "no calibration file, and the mission does not allow "
                                                             "the machine file's nominal extrinsics")
             self.write("source", "nominal")
+            self.write("extrinsics", Extrinsics.from_machine(machine))
             self.feedback_message = "nominal extrinsics of the machine file (allowed by the mission)"
             return Status.SUCCESS
-        problem = calibration_problem(Path(path), self.SENSORS)
-        if problem:
+        try:
+            extrinsics = load_extrinsics(Path(path), machine)
+        except ExtrinsicsError as problem:
             return self._fail(TaskError.BAD_CALIBRATION, f"{path}: {problem}")
         self.write("source", str(path))
-        self.feedback_message = f"calibration file {path} read (extrinsics checked; applied with the calibration issue)"
+        self.write("extrinsics", extrinsics)
+        self.feedback_message = (f"calibration file {path} applied (boom-angle offset "
+                                 f"{math.degrees(extrinsics.boom_angle_offset):.3f} deg)")
         return Status.SUCCESS
 
     def _fail(self, code: TaskError, text: str) -> Status:
@@ -111,26 +123,14 @@ class CalibrationLoaded(Leaf):
         return Status.FAILURE
 
 
-def calibration_problem(path: Path, sensors: tuple[str, ...]) -> str:
-    """Why a calibration file is unusable ("" when it is usable)."""
+def calibration_problem(path: Path, sensors: tuple[str, ...] = SENSORS) -> str:
+    """Why a calibration file is unusable ("" when it is usable); ``sensors``: those it must name."""
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        return f"cannot read it ({exc.strerror or exc})"
-    except yaml.YAMLError as exc:
-        return f"not YAML ({exc})"
-    if not isinstance(data, dict):
-        return "expected a mapping of sensor names to {xyz, rpy}"
-    for name in sensors:
-        entry = data.get(name)
-        if not isinstance(entry, dict):
-            return f"no extrinsics for {name}"
-        for field, size in (("xyz", 3), ("rpy", 3)):
-            value = entry.get(field)
-            if not (isinstance(value, list) and len(value) == size
-                    and all(isinstance(v, (int, float)) and np.isfinite(v) for v in value)):
-                return f"{name}.{field}: expected a list of {size} finite numbers"
-    return ""
+        extrinsics = load_extrinsics(path)
+    except ExtrinsicsError as problem:
+        return str(problem)
+    missing = [name for name in sensors if name not in extrinsics.mounts]
+    return f"no extrinsics for {', '.join(missing)}" if missing else ""
 
 
 class TargetReachable(Leaf):

@@ -71,7 +71,8 @@ class LidarScan:
     sensor: str  # mount name, e.g. "cabin_lidar"
     time: float  # s, end of the revolution
     points: FloatArray  # (N, 3) in the sensor frame [m]
-    pose: Transform  # sensor frame -> site frame (from the kinematics at scan time)
+    pose: Transform  # sensor frame -> site frame (from the kinematics at scan time; the backend's from the nominal
+    # mount, re-composed by the consumers from q, base and the calibration: model/calibration/extrinsics.py)
     q: FloatArray  # (4,) configuration during the scan (for body-box rejection)
     base: BasePose = field(default_factory=BasePose)
 
@@ -103,7 +104,8 @@ class StereoPair:
     right: NDArray[np.uint8]
     intrinsics: CameraIntrinsics
     baseline: float  # m, right camera at +baseline along the left camera's x axis
-    pose_prior: Transform  # left optical frame (z forward, x right, y down) -> site frame
+    pose_prior: Transform  # left optical frame (z forward, x right, y down) -> site frame (re-composed by the
+    # consumers from the calibration's extrinsics, as LidarScan.pose)
     q: FloatArray
 
 

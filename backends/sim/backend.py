@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from earthcut.backends.base import Backend, BackendConfig, GroundTruth, SiteSetup
+from earthcut.model.calibration.extrinsics import Extrinsics
 from earthcut.model.frames import BasePose, Transform
 from earthcut.model.machine import Machine
 from earthcut.model.messages import ActuatorCommand, Fault, FaultSeverity, LidarScan, MachineState, StereoPair
@@ -56,6 +57,7 @@ from .proprioception import Proprioception
 from .repose import Repose
 from .soil import Edge, SoilModel
 from .terrain import Terrain, resample
+from .true_lidars import BOOM_ANGLE_BIAS_DEG, true_lidar_mounts
 from .world import ArmWorld, CollisionGround
 
 FloatArray = NDArray[np.float64]
@@ -165,6 +167,10 @@ class SimBackend(Backend):
         self._last_stereo = -math.inf
         self._frames_cache: dict[str, tuple[int, dict[str, Transform]]] = {}  # per "true"/"measured": step, frames
         self._mounts: dict[str, Transform] = {}
+        # with mount_errors, where the LiDARs truly are (their scans still carry the nominal mounts) and the boom IMU's
+        # zero error (measured minus true boom pitch)
+        self._true_mounts: dict[str, Transform] = true_lidar_mounts(machine) if config.mount_errors else {}
+        self._boom_bias = math.radians(BOOM_ANGLE_BIAS_DEG) if config.mount_errors else 0.0
         self._boxes_cache = None
         self._relief_steps = np.zeros(4, dtype=int)
         self._relief_after = int(RELIEF_WARNING_AFTER / self.dt)  # steps
@@ -409,6 +415,15 @@ class SimBackend(Backend):
         return self._odometry
 
     @property
+    def true_extrinsics(self) -> Extrinsics:
+        """The sensors' true mounts and the boom angle's zero error (the machine file's and none without
+        ``mount_errors``): the truth a calibration is compared with, for evaluation only."""
+        nominal = Extrinsics.from_machine(self.machine)
+        mounts = {**nominal.mounts, **self._true_mounts}
+        return Extrinsics(nominal.links, mounts, self._boom_bias, "sim truth",
+                          nominal=not self._true_mounts and not self._boom_bias)
+
+    @property
     def true_q(self) -> FloatArray:
         return self._q.copy()
 
@@ -454,6 +469,9 @@ class SimBackend(Backend):
     def _update_kinematics(self, measure: bool = False) -> None:
         """Frame, q, arms and rates of the current joint state; with ``measure``, also the measured state."""
         theta_measured = self.proprio.draw(self._theta) if measure else None
+        if theta_measured is not None and self._boom_bias:
+            # the boom IMU reads its pitch high: the boom angle up, the stick's (the pitches' difference) down
+            theta_measured = theta_measured + np.array([0.0, self._boom_bias, -self._boom_bias, 0.0])
         q, arms, q_measured = lengths_and_arms(self.kin, self._theta, theta_measured)
         self._frame: ArmFrame = arm_frame(self.kin, self._theta, self._base, (q, arms))
         if q_measured is not None:
@@ -708,10 +726,13 @@ class SimBackend(Backend):
         return cached[1]
 
     def _sensor_pose(self, name: str, which: str) -> Transform:
+        """Where sensor ``name`` is ("true": its true mount at the true configuration) or, from the measured
+        configuration and the machine file's mount, where the machine thinks it is ("measured")."""
         mount = self.machine.mount(name)
         if name not in self._mounts:
             self._mounts[name] = Transform.from_xyz_rpy(mount.xyz, mount.rpy)
-        return self._link_frames(which)[mount.link] @ self._mounts[name]
+        placed = self._true_mounts.get(name, self._mounts[name]) if which == "true" else self._mounts[name]
+        return self._link_frames(which)[mount.link] @ placed
 
     def _boxes(self):
         key = self._step_count

@@ -203,6 +203,11 @@ class SimConfig(BackendConfig):
         1.0, description="multiplier on every sensor noise of the machine file (0: exact sensors)")
     scan_pose: Literal["measured", "true"] = Field(
         "measured", description="LiDAR scan poses from the measured (noisy) or the true configuration")
+    mount_errors: bool = Field(
+        False, description="mount the LiDARs where they truly are (backends/sim/true_lidars.py: centimetres and "
+                           "tenths of a degree off the machine file) and give the boom IMU a 0.35 deg zero error, as "
+                           "the calibration run (earthcut calibrate sim) has them; the scans and pairs still carry "
+                           "nominal poses: a calibration file puts them right (docs/calibration.md)")
     valves: ValveSettings = Field(default_factory=ValveSettings)
     valve_pressure_drop_bar: Annotated[float, Field(ge=0, le=100)] = Field(
         15.0, description="supply-side pressure drop across a fully open valve [bar]")

@@ -4,8 +4,8 @@ A LiDAR bolted to a cabin or a boom sits within a few centimetres and a few tent
 degree of where the drawing puts it [E]; the calibration must find where. :func:`true_lidar_mounts`
 gives the calibration run (``earthcut calibrate sim``) such mounts, in each LiDAR's link frame,
 and :data:`BOOM_ANGLE_BIAS_DEG` the boom-angle sensor's zero error; only the comparison with
-the truth reads them. The mission sim still mounts its LiDARs at the nominal poses (its true
-mounts are a later step, in the backend).
+the truth reads them. The mission sim mounts its LiDARs so too, and gives its boom IMU that zero
+error, with ``mount_errors: true`` in its config (``SimBackend.true_extrinsics`` is then the truth).
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ import pydantic
 
 from earthcut.behaviours.context import MissionContext
 from earthcut.model import machine as machine_module
+from earthcut.model.calibration.extrinsics import ExtrinsicsError, load_extrinsics
 from earthcut.model.dump_area import DumpArea
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
@@ -204,6 +205,8 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
 
     spec = _resolve_terrain_files(spec, located, path.parent, errors)
     machine = _machine(spec, located, path.parent, errors)
+    if machine is not None:
+        _check_calibration_file(spec, located, path.parent, machine, errors)
     plugins = {family: _plugin(spec, located, family, registry, errors, warnings) for family in PLUGIN_FAMILIES}
     backend = _backend(spec, located, registry, errors, warnings)
     tree, is_default = _tree(spec, located, registry, errors)
@@ -270,6 +273,23 @@ def _resolve_terrain(terrain: TerrainSpec, path: DataPath, located: LocatedData,
     except (OSError, ValueError, EOFError) as exc:  # EOFError: an empty .npy file
         errors.append(located.locate(where, message=f"cannot read height map {file}: {exc}"))
     return resolved
+
+
+def _check_calibration_file(spec: Mission, located: LocatedData, base_dir: Path, machine: Machine,
+                            errors: list[Located]) -> None:
+    """A referenced calibration file must exist, parse, name every sensor and belong to the mission's machine."""
+    name = spec.calibration.file
+    if name is None:
+        return
+    file = Path(name) if Path(name).is_absolute() else base_dir / name
+    where = ("calibration", "file")
+    if not _is_file(file):
+        errors.append(located.locate(where, message=f"calibration file not found: {file}"))
+        return
+    try:
+        load_extrinsics(file, machine)
+    except ExtrinsicsError as problem:
+        errors.append(located.locate(where, message=f"calibration file {file}: {problem}"))
 
 
 def _is_file(path: Path) -> bool:

@@ -304,8 +304,11 @@ class ExecutiveSettings(_Strict):
 class Calibration(_Strict):
     """Where the sensor extrinsics come from (checked by the tree's CalibrationLoaded?)."""
 
-    file: str | None = Field(None, description="calibration file (YAML: sensor -> {xyz, rpy}), relative to the "
-                                               "mission file; leave out for the machine file's nominal mounts")
+    file: str | None = Field(None, description="calibration file, relative to the mission file: what earthcut "
+                                               "calibrate writes (calibration.yaml), or YAML sensor -> {xyz, rpy} "
+                                               "(m, deg; mounts in their link frames); the sensor poses the mapping "
+                                               "and inspection use come from it. Leave out for the machine file's "
+                                               "nominal mounts")
     allow_nominal: bool | None = Field(None, description="whether the machine file's nominal extrinsics may be used "
                                                          "without a calibration file; default: yes in simulation, "
                                                          "no on a real machine")

@@ -1,6 +1,7 @@
 """The calibration file: what was estimated, from which data, when, and how well it fits (YAML).
 
-One mapping: ``kind``, ``date``, ``source`` (where the images came from), ``board``,
+One mapping: ``kind``, ``date``, ``source`` (where the images came from), ``machine`` (its name and file, added by
+:func:`.pipeline.solve_capture`), ``board``,
 ``residuals`` (RMS reprojection errors, per view too, and the views left out) and
 ``stereo_camera`` (each lens's intrinsics and distortion, and the right camera's pose in the
 left one's optical frame both as OpenCV's right-from-left ``R, T`` and as ``xyz``/``rpy``).

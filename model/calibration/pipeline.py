@@ -159,6 +159,10 @@ def solve_capture(capture: Capture, machine: Machine) -> Solution:
                               **{name: len(capture.sweeps.get(name, [])) for name in INTRINSIC_SWEEPS
                                  if capture.sweeps.get(name)}}
     document = calibration_document(stereo, source)
+    # the machine it was calibrated on: CalibrationLoaded? and the mission validator check it
+    owner = {"name": machine.spec.name, "file": str(capture.machine)}
+    document = {k: v for key, value in document.items()
+                for k, v in ((key, value), ("machine", owner))[:2 if key == "source" else 1]}
     if lidars:
         document["lidar_camera"] = lidar_camera_section(lidars)
     if boom is not None:

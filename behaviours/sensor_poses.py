@@ -1,0 +1,44 @@
+"""The sensor poses the leaves hand the plugins: the backend's scans and pairs re-posed from the calibration.
+
+A backend poses its scans and pairs from the machine file's nominal mounts; ``CalibrationLoaded?`` puts the
+extrinsics the mission uses on the blackboard (:data:`.keys.EXTRINSICS`), and the leaves that pass scans and pairs
+to the mapping and inspection plugins compose the poses from them and the measured configuration
+(:mod:`earthcut.model.calibration.extrinsics`). With the nominal extrinsics (or none on the blackboard: a tree
+without ``CalibrationLoaded?``) a scan keeps the backend's pose, which is the same composition: a run without a
+calibration file is unchanged bit for bit, the sim's ``scan_pose: true`` (true poses, for study) included.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from earthcut.model.calibration.extrinsics import Extrinsics, repose_scan
+from earthcut.model.messages import LidarScan
+
+from . import keys
+from .leaf import Port
+
+#: the port a leaf declares to read the extrinsics (optional: nominal without it)
+EXTRINSICS_PORT = Port(keys.EXTRINSICS, "the sensor extrinsics (CalibrationLoaded?); the machine file's without",
+                       required=False)
+
+
+def leaf_extrinsics(leaf: Any) -> Extrinsics:
+    """The extrinsics on the leaf's ``extrinsics`` port, or the machine file's nominal ones."""
+    try:
+        found = leaf.read("extrinsics")
+    except KeyError:
+        found = None
+    return found if found is not None else Extrinsics.from_machine(leaf.context.require_machine())
+
+
+def posed_scans(leaf: Any, scans: list[LidarScan]) -> list[LidarScan]:
+    """The scans posed from the leaf's extrinsics (unchanged with nominal ones)."""
+    extrinsics = leaf_extrinsics(leaf)
+    if extrinsics.nominal or not scans:
+        return scans
+    machine = leaf.context.require_machine()
+    return [repose_scan(scan, machine, extrinsics) for scan in scans]
+
+
+__all__ = ["EXTRINSICS_PORT", "leaf_extrinsics", "posed_scans"]
