@@ -34,6 +34,9 @@ class MissionContext:
     #: odometry -> estimated crawler pose, from relocalisation after each move; applied to every state and
     #: scan the leaves read (:func:`earthcut.behaviours.state.measured_state`)
     base_correction: BaseCorrection = field(default_factory=BaseCorrection)
+    #: the sensors' extrinsics and the boom angle's zero error CalibrationLoaded? found (None: not yet, the
+    #: machine file's): every measured state's boom angle is corrected by it (:func:`.state.measured_state`)
+    extrinsics: Any = None
     #: False from a drive's start until the relocalisation after it: no scan posed from drifting odometry
     #: goes into the map
     localised: bool = True

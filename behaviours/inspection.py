@@ -235,10 +235,11 @@ class Inspect(Leaf):
         if pair is None:
             return
         machine = self.context.require_machine()
-        # the pose prior from the filtered joint state (the raw encoder is far noisier) and the calibration's
-        # extrinsics (the nominal ones give camera_pose's exactly)
-        prior = leaf_extrinsics(self).sensor_pose(machine, "stereo_camera", np.asarray(state.q, dtype=float),
-                                                  state.base)
+        # the pose prior from the filtered joint state (the raw encoder is far noisier; its boom angle already
+        # corrected by the calibration, behaviours/state.py) and the calibration's mounts (the nominal ones give
+        # camera_pose's exactly)
+        prior = leaf_extrinsics(self).for_corrected_q().sensor_pose(machine, "stereo_camera",
+                                                                    np.asarray(state.q, dtype=float), state.base)
         self._pairs.append(StereoPair(pair.time, pair.left, pair.right, pair.intrinsics, pair.baseline, prior,
                                       np.array(state.q, dtype=float)))
         self._next_capture += 1

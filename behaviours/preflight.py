@@ -105,7 +105,8 @@ class CalibrationLoaded(Leaf):
                 return self._fail(TaskError.NO_CALIBRATION, "no calibration file, and the mission does not allow "
                                                             "the machine file's nominal extrinsics")
             self.write("source", "nominal")
-            self.write("extrinsics", Extrinsics.from_machine(machine))
+            self.context.extrinsics = Extrinsics.from_machine(machine)
+            self.write("extrinsics", self.context.extrinsics)
             self.feedback_message = "nominal extrinsics of the machine file (allowed by the mission)"
             return Status.SUCCESS
         try:
@@ -114,6 +115,7 @@ class CalibrationLoaded(Leaf):
             return self._fail(TaskError.BAD_CALIBRATION, f"{path}: {problem}")
         self.write("source", str(path))
         self.write("extrinsics", extrinsics)
+        self.context.extrinsics = extrinsics  # the joint state's boom angle is corrected by its offset from now on
         self.feedback_message = (f"calibration file {path} applied (boom-angle offset "
                                  f"{math.degrees(extrinsics.boom_angle_offset):.3f} deg)")
         return Status.SUCCESS

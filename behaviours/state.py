@@ -9,6 +9,8 @@ applied (:func:`measured_state`): no leaf reads the raw odometry pose.
 
 from __future__ import annotations
 
+import dataclasses
+
 from earthcut.model.frames import BasePose
 from earthcut.model.messages import MachineState
 from earthcut.model.work_share import WorkShare
@@ -17,8 +19,13 @@ from .leaf import Leaf
 
 
 def measured_state(leaf: Leaf) -> MachineState:
-    """The backend's measured state, its crawler pose corrected by the last relocalisation."""
-    return leaf.context.base_correction.state(leaf.context.require_backend().state())
+    """The backend's measured state, its crawler pose corrected by the last relocalisation and its boom angle by
+    the calibration's zero error (``context.extrinsics``, once CalibrationLoaded? has read it)."""
+    state = leaf.context.base_correction.state(leaf.context.require_backend().state())
+    extrinsics = leaf.context.extrinsics
+    if extrinsics is not None and extrinsics.boom_angle_offset != 0.0:
+        state = dataclasses.replace(state, q=extrinsics.corrected_q(leaf.context.require_machine(), state.q))
+    return state
 
 
 def estimated_state(leaf: Leaf) -> MachineState:

@@ -145,3 +145,20 @@ def test_unreadable_files_say_why(tmp_path):
     bad.write_text(yaml.safe_dump({"cabin_lidar": {"xyz": [0, 0, 0], "rpy": [0, 0, 0]}}))
     with pytest.raises(ExtrinsicsError, match="no extrinsics for boom_lidar, stereo_camera"):
         load_extrinsics(bad)
+
+
+def test_the_offset_takes_the_boom_imus_zero_error_out_of_the_joint_state(machine):
+    """The sim's boom IMU reads its pitch 0.35 deg high: the boom angle high, the stick's low by as much
+    (backends/sim/backend.py). Corrected by the calibrated offset, the configuration is the true one, and the
+    bucket's tip with it (4 cm off at this reach without)."""
+    kin = machine.kinematics
+    bias = math.radians(BOOM_ANGLE_BIAS_DEG)
+    q_true = kin.ik_one(6.5, 0.3, math.radians(-120.0), 0.2)
+    theta = kin.joint_angles(q_true)
+    q_measured = kin.cylinder_lengths(theta + np.array([0.0, bias, -bias, 0.0]))
+    nominal = Extrinsics.from_machine(machine)
+    assert np.array_equal(nominal.corrected_q(machine, q_measured), q_measured)
+    calibrated = Extrinsics(nominal.links, nominal.mounts, bias)
+    corrected = calibrated.corrected_q(machine, q_measured)
+    assert np.linalg.norm(kin.tip_position(q_measured) - kin.tip_position(q_true)) > 0.03
+    assert np.allclose(corrected, q_true, atol=1e-9)

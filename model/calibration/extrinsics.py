@@ -72,6 +72,26 @@ class Extrinsics:
             frames["boom"] = frames["boom"] @ turn
         return frames
 
+    def corrected_q(self, machine: Machine, q: ArrayLike) -> np.ndarray:
+        """The measured configuration with the boom angle's zero error taken out, for everything that works
+        from the joint state (the planner, the MPC, the arm's pose in the map).
+
+        A boom IMU that reads its pitch ``offset`` high reads the boom angle ``offset`` high and the stick's
+        (the difference of the two pitches) ``offset`` low; the stick's and bucket's own IMUs are right. A
+        calibrated sensor rig on an uncorrected arm would put the map right and the bucket ``offset`` x reach
+        off it (0.35 deg at 6.5 m: 4 cm)."""
+        q = np.asarray(q, dtype=float)
+        if self.boom_angle_offset == 0.0:
+            return q
+        kin = machine.kinematics
+        theta = kin.joint_angles(q, check=False)
+        return kin.cylinder_lengths(theta + np.array([0.0, -self.boom_angle_offset, self.boom_angle_offset, 0.0]))
+
+    def for_corrected_q(self) -> "Extrinsics":
+        """The same mounts for a configuration already :meth:`corrected_q` (the leaves' joint state): no offset
+        left to turn the boom by."""
+        return dataclasses.replace(self, boom_angle_offset=0.0)
+
     def sensor_pose(self, machine: Machine, name: str, q: ArrayLike, base: BasePose | None = None) -> Transform:
         """Sensor ``name`` -> site at measured configuration ``q`` and crawler pose ``base``."""
         return self.link_frames(machine, q, base)[self.links[name]] @ self.mounts[name]
