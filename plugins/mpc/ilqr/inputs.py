@@ -37,31 +37,36 @@ class ValveInputs:
         self.scale = np.where(ramps, problem.ramp_max, problem.velocity_max)  # (N, 4) s_k
         self.v0 = problem.v0
         later = self.gain[1:] if len(self.gain) > 1 else self.gain
-        if not np.allclose(later, later[:1]):
+        if not np.all(np.abs(later - later[:1]) <= 1e-8 + 1e-5 * np.abs(later[:1])):  # np.allclose, cheaper
             raise ValueError("ramp gains must be constant after the first step")
         self._g = later[0]  # (4,) the constant gain of steps 1..N-1
-
-    def _filter(self, x: FloatArray, start: FloatArray) -> FloatArray:
-        """``y_k = g y_{k-1} + x_k`` along axis -2 from ``y_{-1} = start`` (constant ``g`` per actuator)."""
-        y = np.empty_like(x)
-        for group in np.unique(self._g):  # at most two values: swing and cylinders
-            cols = np.flatnonzero(self._g == group)
-            xs = x[..., cols]
-            if group == 0.0:
-                y[..., cols] = xs
-            elif group == 1.0:
-                y[..., cols] = start[..., None, cols] + np.cumsum(xs, axis=-2)
-            else:
-                y[..., cols], _ = lfilter([1.0], [1.0, -group], xs, axis=-2, zi=group * start[..., None, cols])
-        return y
+        # neighbouring actuators with the same gain (at most two groups: swing and cylinders), as slices
+        self._groups: list[tuple[slice, float]] = []
+        start = 0
+        for i in range(1, 5):
+            if i == 4 or self._g[i] != self._g[start]:
+                self._groups.append((slice(start, i), float(self._g[start])))
+                start = i
 
     def velocities(self, w: FloatArray) -> FloatArray:
-        """Velocities ``u (..., N, 4)`` of controls ``w`` from the measured ``v0``."""
+        """Velocities ``u (..., N, 4)`` of controls ``w`` from the measured ``v0``.
+
+        With the first step's own gain applied to ``v0`` (``drive_0 = g_0 v0 + s_0 w_0 = u_0``) the
+        recurrence ``u_k = g u_{k-1} + s_k w_k`` from ``u_{-1} = 0`` is one constant-gain filter over
+        all steps: a cumulative sum (``g = 1``) or one ``lfilter`` call per group of actuators.
+        """
         drive = self.scale * w
+        drive[..., 0, :] += self.gain[0] * self.v0
+        if drive.shape[-2] == 1:
+            return drive
         u = np.empty_like(drive)
-        u[..., 0, :] = self.gain[0] * self.v0 + drive[..., 0, :]
-        if u.shape[-2] > 1:
-            u[..., 1:, :] = self._filter(drive[..., 1:, :], u[..., 0, :])
+        for cols, g in self._groups:
+            if g == 0.0:
+                u[..., cols] = drive[..., cols]
+            elif g == 1.0:
+                np.cumsum(drive[..., cols], axis=-2, out=u[..., cols])
+            else:
+                u[..., cols] = lfilter([1.0], [1.0, -g], drive[..., cols], axis=-2)
         return u
 
     def controls(self, u: FloatArray) -> FloatArray:

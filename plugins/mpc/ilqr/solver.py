@@ -17,8 +17,9 @@ derivatives of the merit for all steps at once (:class:`~.terms.Terms`), the bac
 pass (:mod:`.backward`, which clamps controls at their bounds), the forward pass for
 all step lengths at once, then the line search on the exact merit — the full step
 first (its outputs and Jacobians then serve the next iteration), else the shorter ones
-in one kinematics call. States are always the rollout of the velocities, so the
-dynamics hold exactly.
+in one kinematics call, which gives their Jacobians too (the step taken is then the next
+point as it stands). States are always the rollout of the velocities, so the dynamics
+hold exactly. The passes' dynamics are built once per step grid and kept (:class:`AlIlqr`).
 
 Real-time iteration: a tick runs at most ``max_iterations`` LQ steps. The row terms
 are piecewise quadratic — a row's term switches on where ``lam + mu c > 0`` — and a
@@ -61,6 +62,8 @@ STEPS = np.array([1.0, 0.5, 0.25, 0.1, 0.03])
 #: their bounds in the forward pass; damped by 10 the full step was taken from the second iteration.
 DAMPING_DOWN, DAMPING_UP, DAMPING_FAIL = 0.5, 4.0, 10.0
 DAMPING_MIN, DAMPING_MAX = 1e-2, 1e4
+#: step grids whose dynamics are kept (a tick's grid repeats every few ticks)
+DYNAMICS_KEPT = 8
 
 
 class SolveFailed(RuntimeError):
@@ -130,13 +133,30 @@ class AlIlqr:
         self.length_min, self.length_max = length_min, length_max
         #: Levenberg-Marquardt damping of the controls' curvature, adapted per iteration, kept across ticks
         self.damping = config.damping_initial
+        #: the passes' dynamics of recent step grids, by their coefficients (to 1e-12: the grid's step
+        #: lengths are differences of machine times and differ by rounding from tick to tick; with a
+        #: 0.1 s tick and 0.04 s steps there are two grids, the first step 0.04 or 0.02 s long)
+        self._ddp: dict[bytes, BoxDdp] = {}
+
+    def _dynamics(self, lead: FloatArray, trail: FloatArray, gain: FloatArray, scale: FloatArray) -> BoxDdp:
+        """The :class:`BoxDdp` of these dynamics, built once (about 0.2 ms) and kept for the next ticks.
+
+        A kept one may differ from the tick's own coefficients by rounding (1e-15): it is the
+        passes' linear model, and the merit is always evaluated on the exact rollout."""
+        key = b"".join(np.round(a, 12).tobytes() for a in (lead, trail, gain, scale))
+        ddp = self._ddp.get(key)
+        if ddp is None:
+            if len(self._ddp) >= DYNAMICS_KEPT:
+                self._ddp.pop(next(iter(self._ddp)))
+            ddp = self._ddp[key] = BoxDdp(lead, trail, gain, scale)
+        return ddp
 
     def solve(self, problem: TrackingProblem, start: Iterate | None) -> Outcome:
         cfg = self.config
         n = problem.steps
         terms = Terms(problem, self.outputs, self.length_min, self.length_max)
         inputs = ValveInputs(problem)
-        ddp = BoxDdp(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
+        ddp = self._dynamics(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
         if start is None:
             w, lam = cold_controls(problem, inputs), (np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS)))
         else:
@@ -174,11 +194,14 @@ class AlIlqr:
     @staticmethod
     def _states(problem: TrackingProblem, u: FloatArray) -> FloatArray:
         """States ``(..., N+1, 4)`` of velocities ``(..., N, 4)`` from the measured start (any leading axes)."""
-        previous = np.concatenate([np.broadcast_to(problem.v0, u.shape[:-2] + (1, 4)), u[..., :-1, :]], axis=-2)
-        trail = (problem.step_lengths - problem.lead)[:, None]
+        trail = problem.step_lengths - problem.lead
+        moves = problem.lead[:, None] * u  # q_{k+1} - q_k = c_k u_k + e_k u_{k-1}
+        moves[..., 1:, :] += trail[1:, None] * u[..., :-1, :]
+        moves[..., 0, :] += trail[0] * problem.v0
+        moves[..., 0, :] += problem.q0
         q = np.empty(u.shape[:-2] + (len(problem.times), 4))
         q[..., 0, :] = problem.q0
-        q[..., 1:, :] = problem.q0 + np.cumsum(problem.lead[:, None] * u + trail * previous, axis=-2)
+        np.cumsum(moves, axis=-2, out=q[..., 1:, :])
         return q
 
     def _point(self, terms: Terms, inputs: ValveInputs, problem: TrackingProblem, w: FloatArray, lam, mu
@@ -213,12 +236,14 @@ class AlIlqr:
             self.damping = max(self.damping * DAMPING_DOWN, DAMPING_MIN)
             # a step that gains next to nothing leaves the inner problem as solved as it needs to be
             return full, x.merit - full.merit <= cfg.cost_tolerance * max(x.cost, 1.0)
-        # shorter steps, all in one batch (values only)
+        # shorter steps, all in one batch; the kinematics gives the Jacobians with the outputs, so the
+        # step taken is the next point as it stands (no second evaluation)
         us = inputs.velocities(ws[1:])
         qs = self._states(problem, us)
-        hs, _ = terms.outputs(qs[:, 1:], jacobian=False)
+        hs, jacs = terms.outputs(qs[:, 1:])
         c_in, c_st = terms.constraints(us, qs)
-        merits = terms.cost(us, qs, hs) + terms.penalties(c_in, c_st, lam, mu)
+        costs = terms.cost(us, qs, hs)
+        merits = costs + terms.penalties(c_in, c_st, lam, mu)
         ok = (x.merit - merits >= need[1:]) & (merits < x.merit)
         if not ok.any():
             # no step length achieves a decrease: damp harder and try again, unless damped out already
@@ -226,7 +251,10 @@ class AlIlqr:
             self.damping = min(self.damping * DAMPING_FAIL, DAMPING_MAX)
             return x, stuck
         self.damping = min(self.damping * DAMPING_UP, DAMPING_MAX)
-        return self._point(terms, inputs, problem, ws[1 + int(np.argmax(ok))], lam, mu), False
+        i = int(np.argmax(ok))
+        taken = Point(us[i], qs[i], hs[i], jacs[i], c_in[i], c_st[i], float(costs[i]), float(merits[i]), w=ws[1 + i])
+        self._check(taken)
+        return taken, False
 
     def _update(self, x: Point, lam, mu):
         """Multiplier and penalty update after an outer iteration."""

@@ -89,18 +89,18 @@ class Point:
 
 def penalty(c: FloatArray, lam: FloatArray, mu: FloatArray) -> FloatArray:
     """The augmented-Lagrangian terms of rows ``c`` (summed over the last two axes)."""
-    shifted = np.maximum(lam + mu * c, 0.0)
-    return np.sum((shifted**2 - lam**2) / (2.0 * mu), axis=(-2, -1))
+    shifted = mu * c
+    shifted += lam
+    np.maximum(shifted, 0.0, out=shifted)
+    shifted *= shifted
+    shifted -= lam * lam
+    shifted /= mu
+    return 0.5 * np.sum(shifted, axis=(-2, -1))
 
 
 def residual(c: FloatArray, lam: FloatArray, mu: FloatArray) -> float:
     """Largest ``|max(c, -lam / mu)|``: violation where ``c > 0``, complementarity where a multiplier is left."""
     return float(np.max(np.abs(np.maximum(c, -lam / mu)))) if c.size else 0.0
-
-
-def _pair(values: FloatArray) -> FloatArray:
-    """``(..., 4)`` -> ``(..., 8)``: the rows ``+x - 1`` and ``-x - 1``."""
-    return np.concatenate([values - 1.0, -values - 1.0], axis=-1)
 
 
 class Terms:
@@ -119,6 +119,25 @@ class Terms:
         self.patterns = rows.reshape(32, 4)
         self.pattern_bound = np.repeat([problem.flow_max / problem.flow_limit,
                                         problem.power_max / problem.power_limit], 16)
+        # all input rows as linear rows c = u R' - b (40, 4): the patterns, then +-u / v_max; their
+        # Gauss-Newton curvatures R_r R_r' flattened (40, 16), so that a step's terms are two products
+        scaled = np.diag(1.0 / problem.velocity_max)
+        self.input_rows = np.concatenate([self.patterns, scaled, -scaled])
+        self._input_rows_t = np.ascontiguousarray(self.input_rows.T)
+        self.input_bound = np.concatenate([self.pattern_bound, np.ones(8)])
+        self._input_curvature = (self.input_rows[:, :, None] * self.input_rows[:, None, :]).reshape(INPUT_ROWS, 16)
+        # the stroke rows the same way, on the states: c = q S' + offset (6, 4), per step's bounds
+        stroke = np.zeros((STROKE_ROWS, 4))
+        stroke[np.arange(3), 1 + np.arange(3)] = 1.0 / STROKE_UNIT
+        stroke[3 + np.arange(3), 1 + np.arange(3)] = -1.0 / STROKE_UNIT
+        self.stroke_rows = stroke
+        self._stroke_rows_t = np.ascontiguousarray(stroke.T)
+        self._stroke_offset = np.concatenate([-problem.stroke_hi, problem.stroke_lo], axis=-1) / STROKE_UNIT
+        self._stroke_curvature = (stroke[:, :, None] * stroke[:, None, :]).reshape(STROKE_ROWS, 16)
+        # the input cost r (u - u_ref)^2 per step: its weights flattened, its curvature 2 r (diagonal)
+        self._input_weight = problem.input_weight.ravel()
+        self._input_curvature_diag = np.zeros((problem.steps, 16))
+        self._input_curvature_diag[:, ::5] = 2.0 * problem.input_weight
 
     # ------------------------------------------------------------------ values
 
@@ -130,31 +149,34 @@ class Terms:
         cost smooth and finite.
         """
         inside = q.copy()
-        inside[..., 1:] = np.clip(q[..., 1:], self.length_min, self.length_max)
+        np.clip(q[..., 1:], self.length_min, self.length_max, out=inside[..., 1:])
         h, jac = self._outputs(inside.reshape(-1, 4))
         h = h.reshape(q.shape)
         jac = jac.reshape(q.shape + (4,))
-        h = h + np.einsum("...ij,...j->...i", jac, q - inside)
+        beyond = q - inside
+        if beyond.any():
+            h = h + np.einsum("...ij,...j->...i", jac, beyond)
         return h, (jac if jacobian else None)
 
     def constraints(self, u: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Input rows ``(..., N, 40)`` and stroke rows ``(..., N, 6)`` at inputs ``u`` and states ``q``."""
-        p = self.p
-        c = np.empty(u.shape[:-1] + (INPUT_ROWS,))
-        c[..., FLOW_POWER] = u @ self.patterns.T - self.pattern_bound
-        c[..., VELOCITY] = _pair(u / p.velocity_max)
-        lengths = q[..., 1:, 1:]
-        strokes = np.concatenate([lengths - p.stroke_hi, p.stroke_lo - lengths], axis=-1) / STROKE_UNIT
+        c = u @ self._input_rows_t
+        c -= self.input_bound
+        strokes = q[..., 1:, :] @ self._stroke_rows_t
+        strokes += self._stroke_offset
         return c, strokes
 
     def cost(self, u: FloatArray, q: FloatArray, h: FloatArray) -> FloatArray:
         """Tracking and input cost (summed over steps; leading axes kept)."""
         p = self.p
         e = h - p.h_ref[1:]
+        e *= e
         dq = q[..., 1:, :] - p.q_ref[1:]
-        track = self.weight * (np.sum(p.output_weight * e**2, axis=-1) + np.sum(p.config_weight * dq**2, axis=-1))
-        effort = np.sum(p.input_weight * (u - p.u_ref) ** 2, axis=(-2, -1))
-        return np.sum(track, axis=-1) + effort
+        dq *= dq
+        du = u - p.u_ref
+        du *= du
+        return ((e @ p.output_weight + dq @ p.config_weight) @ self.weight
+                + du.reshape(du.shape[:-2] + (-1,)) @ self._input_weight)
 
     def evaluate(self, u: FloatArray, q: FloatArray, lam: tuple[FloatArray, FloatArray],
                  mu: tuple[FloatArray, FloatArray], jacobian: bool = True) -> Point:
@@ -188,17 +210,18 @@ class Terms:
         return on[0] | (c_in > -AT_LIMIT), on[1] | (c_st > -AT_LIMIT)
 
     def _cost_model(self, x: Point) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Gauss-Newton terms of the tracking and input cost at ``x``: ``qq, q, u`` and the diagonal of ``uu``."""
+        """Gauss-Newton terms of the tracking and input cost at ``x``: ``qq`` (flattened, ``(N, 16)``),
+        ``q``, ``u`` and ``uu`` (diagonal, constant, flattened, ``(N, 16)``)."""
         p = self.p
         assert x.jac is not None
-        eye = np.arange(4)
         e = x.h - p.h_ref[1:]
         w2 = 2.0 * self.weight[:, None]
-        wj = p.output_weight[:, None] * x.jac  # W J  (N, 4, 4)
-        qq = w2[:, :, None] * np.einsum("kji,kjl->kil", x.jac, wj)
-        qq[:, eye, eye] += w2 * p.config_weight
-        gq = w2 * (np.einsum("kji,kj->ki", wj, e) + p.config_weight * (x.q[1:] - p.q_ref[1:]))
-        return qq, gq, 2.0 * p.input_weight * (x.u - p.u_ref), 2.0 * p.input_weight
+        wj = (w2 * p.output_weight)[:, :, None] * x.jac  # 2 w_k W J  (N, 4, 4)
+        qq = (x.jac.transpose(0, 2, 1) @ wj).reshape(-1, 16)
+        wc = w2 * p.config_weight
+        qq[:, ::5] += wc  # the diagonal
+        gq = np.einsum("kji,kj->ki", wj, e) + wc * (x.q[1:] - p.q_ref[1:])
+        return qq, gq, 2.0 * p.input_weight * (x.u - p.u_ref), self._input_curvature_diag
 
     def quadratic(self, x: Point, lam: tuple[FloatArray, FloatArray], mu: tuple[FloatArray, FloatArray],
                   active: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None) -> Quadratic:
@@ -209,26 +232,21 @@ class Terms:
         ``(lam + mu c) grad c`` and ``mu grad c grad c'`` even where it is not active at
         ``x`` (the step is predicted to make it so), an inactive one nothing.
         """
-        p = self.p
-        eye = np.arange(4)
         if x.model is None:
             x.model = self._cost_model(x)
-        qq, gq, gu, diag = (a.copy() for a in x.model)
-        if active is None:
-            active = self.modelled(x.c_in, x.c_st, lam, mu)
-        nu = np.where(active[0], np.maximum(lam[0] + mu[0] * x.c_in, 0.0), 0.0)  # multiplier estimates
-        om = np.where(active[0], mu[0], 0.0)  # curvatures
-        # flow and power patterns (dense rows)
-        gu += nu[:, FLOW_POWER] @ self.patterns
-        uu = np.einsum("kr,ri,rj->kij", om[:, FLOW_POWER], self.patterns, self.patterns)
-        # velocities (diagonal)
-        nv, ov = nu[:, VELOCITY], om[:, VELOCITY]
-        gu += (nv[:, :4] - nv[:, 4:]) / p.velocity_max
-        diag += (ov[:, :4] + ov[:, 4:]) / p.velocity_max**2
-        uu[:, eye, eye] += diag
-        # strokes on q_1..q_N (cylinders)
-        ns = np.where(active[1], np.maximum(lam[1] + mu[1] * x.c_st, 0.0), 0.0)
-        os_ = np.where(active[1], mu[1], 0.0)
-        gq[:, 1:] += (ns[:, :3] - ns[:, 3:]) / STROKE_UNIT
-        qq[:, eye[1:], eye[1:]] += (os_[:, :3] + os_[:, 3:]) / STROKE_UNIT**2
+        qq, gq, gu, uu = x.model
+        shifted = (lam[0] + mu[0] * x.c_in, lam[1] + mu[1] * x.c_st)
+        if active is None:  # as modelled(), from the shifted rows already at hand; an inactive row's
+            # shifted value is <= 0, so its multiplier estimate max(shifted, 0) is zero already
+            active = (shifted[0] > 0.0) | (x.c_in > -AT_LIMIT), (shifted[1] > 0.0) | (x.c_st > -AT_LIMIT)
+            nu, ns = np.maximum(shifted[0], 0.0), np.maximum(shifted[1], 0.0)  # multiplier estimates
+        else:
+            nu = np.where(active[0], np.maximum(shifted[0], 0.0), 0.0)
+            ns = np.where(active[1], np.maximum(shifted[1], 0.0), 0.0)
+        om, os_ = mu[0] * active[0], mu[1] * active[1]  # curvatures
+        # every row linear, c = R z - b: gradient nu R, curvature sum_r om_r R_r R_r'
+        gu = gu + nu @ self.input_rows
+        uu = (om @ self._input_curvature + uu).reshape(-1, 4, 4)
+        gq = gq + ns @ self.stroke_rows
+        qq = (os_ @ self._stroke_curvature + qq).reshape(-1, 4, 4)
         return Quadratic(uu=uu, u=gu, qq=qq, q=gq)
