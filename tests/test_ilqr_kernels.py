@@ -21,8 +21,7 @@ from scipy.linalg import lapack
 from earthcut.plugins.mpc import scenarios
 from earthcut.plugins.mpc.ilqr import backward
 from earthcut.plugins.mpc.ilqr.inputs import ValveInputs
-from earthcut.plugins.mpc.ilqr.solver import AlIlqr, cold_controls
-from earthcut.plugins.mpc.ilqr.terms import INPUT_ROWS, STROKE_ROWS, Terms
+from earthcut.plugins.mpc.ilqr.solver import AlIlqr
 from earthcut.plugins.mpc.ilqr_al import IlqrAlMpc
 
 
@@ -123,18 +122,11 @@ def test_velocities_and_states_are_the_recurrences(machine):
 
 
 def _dig_cycle_quadratic(machine):
-    """The LQ model of a dig-cycle tick at a cold start (many controls at their bounds)."""
-    plugin = IlqrAlMpc(machine)
-    reference, load = scenarios.dig_cycle(1), scenarios.digging_load(1)
-    assert plugin.step(0.3, reference.q[0], load(0.3), reference, 0.3, q_rate=np.array([0.1, 0.05, -0.05, 0.1])).ok
-    problem = plugin.last_problem
-    n = problem.steps
-    terms = Terms(problem, plugin.builder.outputs, machine.length_min, machine.length_max)
-    inputs = ValveInputs(problem)
-    ddp = backward.BoxDdp(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
-    lam = (np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS)))
-    mu = (np.full((n, INPUT_ROWS), 1e5), np.full((n, STROKE_ROWS), 1e5))
-    x = plugin.solver._point(terms, inputs, problem, cold_controls(problem, inputs), lam, mu)
+    """The LQ model of a dig-cycle tick at a cold start (many controls at their bounds): the DDP, its quadratic
+    terms and the point they are taken at (from the plugin tests' set-up)."""
+    from test_mpc_ilqr_al import _dig_cycle_lq
+
+    _, _, terms, _, ddp, lam, mu, x = _dig_cycle_lq(machine)
     return ddp, terms.quadratic(x, lam, mu), x
 
 
