@@ -105,8 +105,7 @@ class CalibrationLoaded(Leaf):
                 return self._fail(TaskError.NO_CALIBRATION, "no calibration file, and the mission does not allow "
                                                             "the machine file's nominal extrinsics")
             self.write("source", "nominal")
-            self.context.extrinsics = Extrinsics.from_machine(machine)
-            self.write("extrinsics", self.context.extrinsics)
+            self._publish(Extrinsics.from_machine(machine))
             self.feedback_message = "nominal extrinsics of the machine file (allowed by the mission)"
             return Status.SUCCESS
         try:
@@ -114,25 +113,20 @@ class CalibrationLoaded(Leaf):
         except ExtrinsicsError as problem:
             return self._fail(TaskError.BAD_CALIBRATION, f"{path}: {problem}")
         self.write("source", str(path))
-        self.write("extrinsics", extrinsics)
-        self.context.extrinsics = extrinsics  # the joint state's boom angle is corrected by its offset from now on
+        self._publish(extrinsics)
         self.feedback_message = (f"calibration file {path} applied (boom-angle offset "
                                  f"{math.degrees(extrinsics.boom_angle_offset):.3f} deg)")
         return Status.SUCCESS
 
+    def _publish(self, extrinsics: Extrinsics) -> None:
+        """The extrinsics for the leaves that pose scans and pairs (the blackboard) and for every measured state,
+        whose boom angle is corrected by their offset from now on (the context, :func:`.state.measured_state`)."""
+        self.write("extrinsics", extrinsics)
+        self.context.extrinsics = extrinsics
+
     def _fail(self, code: TaskError, text: str) -> Status:
         self.feedback_message = f"{code.tag()} {text}"
         return Status.FAILURE
-
-
-def calibration_problem(path: Path, sensors: tuple[str, ...] = SENSORS) -> str:
-    """Why a calibration file is unusable ("" when it is usable); ``sensors``: those it must name."""
-    try:
-        extrinsics = load_extrinsics(path)
-    except ExtrinsicsError as problem:
-        return str(problem)
-    missing = [name for name in sensors if name not in extrinsics.mounts]
-    return f"no extrinsics for {', '.join(missing)}" if missing else ""
 
 
 class TargetReachable(Leaf):

@@ -89,6 +89,14 @@ def through_bends(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
     return q_fine if ok.all() else q
 
 
+def ramp_angles(config: PlannerConfig, alpha: float, lowest: float) -> list[float]:
+    """The entry ramps a pass at cutting angle ``alpha`` may come down, as angles to the line [rad]: the
+    configured ``entry_angle``, or as steeply as the angle allows (``alpha`` less the machine's least cutting
+    angle ``lowest``) where that is gentler; none steeper than 2 deg apart from the line."""
+    steepest = alpha - lowest
+    return list(dict.fromkeys(b for b in (min(config.entry_angle, steepest), steepest) if b > np.radians(2.0)))
+
+
 def entry_ramp(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, r0: float, z0: float, alpha: float,
                ramps: list[float], swing: float, slope_angle: float = 0.0) -> FloatArray | None:
     """Configurations of a feasible entry ramp onto ``(r0, z0)`` (empty if already on the ground), or None.

@@ -222,8 +222,9 @@ class ExcavationPlanner(PlanningPlugin):
         for i, attack in enumerate(attacks):
             attempt = self.normal_cut(plane, attack, r_near)
             if i > 0 and attempt.profile is not None:
-                attempt = ProfileAttempt(attempt.profile, f"stretch at r = {attack[0]:.2f} m: the farther one at "
-                                                          f"{attacks[0][0]:.2f} m gives {best_volume(best):.2f} m^3"
+                attempt = ProfileAttempt(attempt.profile, f"stretch at r = {attack[0]:.2f} m: the farther ones "
+                                                          f"(from {attacks[0][0]:.2f} m) give {best_volume(best):.2f} "
+                                                          f"m^3 at most"
                                                           + (f" ({attempt.reason})" if attempt.reason != "ok" else ""))
             if attempt.profile is not None and attempt.profile.volume >= sliver:
                 return attempt

@@ -32,7 +32,7 @@ from .config import PlannerConfig
 from .cut_search import CutGoal, CutSearch
 from .excavation_plane import ExcavationPlane
 from .grading_line import grading_line, incline
-from .grading_poses import clear_of_ground, entry_ramp, feasible, out_of_bend, through_bends
+from .grading_poses import clear_of_ground, entry_ramp, feasible, out_of_bend, ramp_angles, through_bends
 from .normal_digging import ProfileAttempt
 from .results import DiggingProfile, ProfileKind
 from .swept_volume import path_envelope, removed_area
@@ -270,8 +270,7 @@ def _grading_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, 
     best = None
     for alpha in config.grading_angles:
         q, ok = feasible(arm, plane, config, r, t, arm.bucket_angle_for(travel, alpha), swing)
-        steepest = alpha - cut_lo
-        ramps = list(dict.fromkeys(b for b in (min(config.entry_angle, steepest), steepest) if b > np.radians(2.0)))
+        ramps = ramp_angles(config, alpha, cut_lo)
         # every run of feasible bins is a candidate pass, entered as far out as its ramp allows: starts are
         # tried from the far end inward, every third bin (how far a ramp reaches depends on the ground there)
         idx = np.flatnonzero(ok[:first + 1])

@@ -30,7 +30,7 @@ from .arm import ArmModel
 from .config import PlannerConfig
 from .excavation_plane import ExcavationPlane
 from .grading_line import incline
-from .grading_poses import entry_ramp, feasible, out_of_bend
+from .grading_poses import entry_ramp, feasible, out_of_bend, ramp_angles
 
 FloatArray = NDArray[np.float64]
 
@@ -166,9 +166,7 @@ def turning_pass(arm: ArmModel, plane: ExcavationPlane, config: PlannerConfig, r
             continue
         for g0 in usable:
             alpha0 = float(grid[g0])
-            steepest = alpha0 - lowest
-            ramps = list(dict.fromkeys(b for b in (min(config.entry_angle, steepest), steepest)
-                                       if b > np.radians(2.0)))
+            ramps = ramp_angles(config, alpha0, lowest)
             entry = entry_ramp(arm, plane, config, float(r[start]), float(z[start]), alpha0, ramps, swing,
                                float(incline(travel[start])))
             if entry is None:
