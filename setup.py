@@ -19,7 +19,7 @@ setup(
     packages=packages,
     package_dir=package_dir,
     package_data={"earthcut.missions": ["*.yaml", "machines/*.yaml", "terrain/*", "landscapes/*.yaml",
-                                        "sweeps/*.yaml"],
+                                        "sweeps/*.yaml", "landxml/*.yaml", "landxml/*.xml", "landxml/*.py"],
                   "earthcut.backends.can": ["*.dbc", "data/*.json"]},
     include_package_data=True,
 )

@@ -62,6 +62,8 @@ class GroundTruth:
     heights: NDArray[np.float64]
     state: MachineState
     bucket_soil: float  # m^3 of soil in the bucket
+    #: people and vehicles on the site (sim ``obstacles:``): dicts of name, kind, centre, rotation, half_extents
+    obstacles: tuple = ()
 
 
 class Backend(abc.ABC):

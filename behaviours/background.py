@@ -9,12 +9,17 @@ When its answer is *taken up* depends on the backend:
   waiting for the worker if it is slower — so the same mission and seed give the same
   run on any CPU.
 
-One single-thread executor per worker name: a new job for a worker waits for its last.
+One single-thread executor per worker name: a new job for a worker waits for its last. A worker thread
+runs at a lower scheduling priority than the tree (:data:`WORKER_NICENESS`): planning must not take the CPU
+from the control loop, the CAN I/O thread or, on one host, the machine's emulator.
 """
 
 from __future__ import annotations
 
 import enum
+import os
+import sys
+import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Generic, TypeVar
@@ -22,6 +27,22 @@ from typing import Any, Generic, TypeVar
 from earthcut.backends.base import Backend
 
 T = TypeVar("T")
+
+#: how much lower a worker thread's scheduling priority is than the process's (Linux nice steps; a thread's
+#: own nice value, set through setpriority(2) on its thread id; elsewhere nothing is changed)
+WORKER_NICENESS = 10
+
+
+def _lower_priority() -> None:
+    """Lower the calling thread's scheduling priority by :data:`WORKER_NICENESS` where the OS lets a thread have
+    its own (Linux); raising niceness needs no privilege. Where it cannot, the worker runs as before."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(os.getpriority(os.PRIO_PROCESS, tid) + WORKER_NICENESS, 19))
+    except OSError:
+        pass
 
 _EXECUTORS: dict[str, ThreadPoolExecutor] = {}
 
@@ -38,7 +59,8 @@ class BackgroundJob(Generic[T]):
     def __init__(self, worker: str, fn: Callable[..., T], start: float, /, **kwargs: Any) -> None:
         executor = _EXECUTORS.get(worker)
         if executor is None:
-            executor = _EXECUTORS[worker] = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"earthcut-{worker}")
+            executor = _EXECUTORS[worker] = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"earthcut-{worker}",
+                                                               initializer=_lower_priority)
         self.start = start
         self._future: Future[T] | None = executor.submit(fn, **kwargs)
 

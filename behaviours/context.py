@@ -44,6 +44,9 @@ class MissionContext:
     limits: dict[str, int] = field(default_factory=dict)
     #: the profile last planned per (base index, plane swing): the planner's tip-grading hysteresis
     previous_kinds: dict[tuple[int, float], Any] = field(default_factory=dict)
+    #: machine time the task has been held by a guard condition (AreaClear?) so far: the running actions' timing
+    #: (a phase's reference time) leaves it out, so they continue where they were
+    held_s: float = 0.0
 
     def bind(self, backend: Backend, plugins: dict[str, Plugin] | None = None) -> None:
         self.backend = backend

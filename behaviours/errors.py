@@ -30,6 +30,8 @@ class TaskError(enum.IntEnum):
     TARGET_UNREACHABLE = 713  #: the share stays out of tolerance and the planner can do no more from here
     ZONE_ENTERED = 714  #: a part of the machine within its stopping distance of an exclusion zone, an overhead
     #: line's clearance or (the bucket) a buried service's depth
+    OBSTACLE_IN_ENVELOPE = 715  #: LiDAR points the map does not explain (a person, a vehicle) in the swing envelope or
+    #: travel path: the machine holds until the area is clear and an operator confirms (not a failure)
     NO_CALIBRATION = 720  #: no calibration file and nominal extrinsics not allowed
     BAD_CALIBRATION = 721  #: the calibration file is missing or unreadable
     DRIVE_TIMEOUT = 730  #: the crawler did not arrive in time

@@ -4,7 +4,9 @@
   mission runs faster than real time, so timeouts here count machine time.
 * :class:`ConditionGuard` — an eternal guard whose condition is a list of condition
   leaves, checked before every tick of the guarded child; a failing condition stops
-  the child (its running leaves are terminated) and fails the guard. The conditions
+  the child (its running leaves are terminated) and fails the guard; a condition that
+  answers RUNNING *holds* it: the guard is RUNNING and the child is not ticked but kept
+  as it is (its running leaves resume where they were when the condition succeeds again). The conditions
   are kept among the guard's children, ahead of the guarded child, so that displays,
   setup and the run history see them like any other node.
 """
@@ -47,7 +49,8 @@ class MachineTimeout(Decorator):
 
 
 class ConditionGuard(Decorator):
-    """Tick the child only while every condition leaf answers SUCCESS."""
+    """Tick the child only while every condition leaf answers SUCCESS; while one answers RUNNING, hold it (the guard
+    RUNNING, the child not ticked and not stopped; the conditions after that one are not ticked either)."""
 
     def __init__(self, name: str, child: Behaviour, conditions: Sequence[Behaviour]):
         super().__init__(name=name, child=child)
@@ -59,6 +62,12 @@ class ConditionGuard(Decorator):
     def tick(self) -> Iterator[Behaviour]:
         for condition in self.conditions:
             yield from condition.tick()
+            if condition.status == Status.RUNNING:  # a hold (AreaClear?): the child is kept as it is, not ticked
+                detail = f" -- {condition.feedback_message}" if condition.feedback_message else ""
+                self.feedback_message = f"holding: {condition.name}{detail}"
+                self.status = Status.RUNNING
+                yield self
+                return
             if condition.status != Status.SUCCESS:
                 detail = f" -- {condition.feedback_message}" if condition.feedback_message else ""
                 self.feedback_message = f"guard failed: {condition.name}{detail}"

@@ -55,7 +55,7 @@ from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .plugin_gate import PluginFault
 from .reference_tracking import EndTolerance, ReferenceTracker, neutral
-from .sensor_poses import EXTRINSICS_PORT, leaf_extrinsics
+from .sensor_poses import EXTRINSICS_PORT, posed_pair
 from .state import current_share, estimated_state
 
 
@@ -234,14 +234,10 @@ class Inspect(Leaf):
         pair = self.context.require_backend().capture_stereo()
         if pair is None:
             return
-        machine = self.context.require_machine()
         # the pose prior from the filtered joint state (the raw encoder is far noisier; its boom angle already
         # corrected by the calibration, behaviours/state.py) and the calibration's mounts (the nominal ones give
-        # camera_pose's exactly)
-        prior = leaf_extrinsics(self).for_corrected_q().sensor_pose(machine, "stereo_camera",
-                                                                    np.asarray(state.q, dtype=float), state.base)
-        self._pairs.append(StereoPair(pair.time, pair.left, pair.right, pair.intrinsics, pair.baseline, prior,
-                                      np.array(state.q, dtype=float)))
+        # camera_pose's exactly); with a calibrate file's lenses and right camera, the pair rectified by them
+        self._pairs.append(posed_pair(self, pair, state.q, state.base))
         self._next_capture += 1
 
     def _begin_reconstruction(self) -> Status:

@@ -32,6 +32,8 @@ CYCLE_PLAN = "/cycle/plan"  #: the CyclePlan of the dig cycle under way
 CALIBRATION_SOURCE = "/calibration/source"  #: where the sensor extrinsics came from ("nominal" or a file)
 EXTRINSICS = "/calibration/extrinsics"  #: the sensor extrinsics (model.calibration.extrinsics.Extrinsics) poses use
 FINAL_MAP_ERROR = "/report/final_map_error"  #: ErrorStats of the map over the ROI when the task ended
+#: operator confirmations so far (the operator station's RESUMEs, written by the runner): AreaClear? resumes on one
+OPERATOR_CONFIRMATIONS = "/operator/confirmations"
 
 # What the executive writes before the first tick (earthcut.executive.mission.runtime.seed_blackboard): a
 # leaf's input on one of these keys always has a writer.

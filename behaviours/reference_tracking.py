@@ -67,6 +67,7 @@ class ReferenceTracker:
         self.tolerance = tolerance
         self.label = label or reference.label
         self.deadline = start + tolerance.time_factor * reference.duration + tolerance.time_slack
+        self._held = leaf.context.held_s  # the guard's holds from here on are left out of the reference time
         self.end = reference.q[-1]
         self.mpc: MpcPlugin = leaf.context.plugins["mpc"]  # type: ignore[assignment]
         self._track = leaf.guarded("mpc", "track", self.mpc)
@@ -74,13 +75,15 @@ class ReferenceTracker:
         self.fault: PluginFault | None = None
         try:
             leaf.guarded("mpc", "reset", self.mpc)()
+            if hasattr(self.mpc, "bound_solve_time"):  # MpcPlugin's; a plugin not built on it sets no budget
+                leaf.guarded("mpc", "bound_solve_time", self.mpc)(leaf.context.require_backend().realtime)
         except PluginFault as fault:
             self.fault = fault
 
     def step(self, state: MachineState) -> TrackStep:
         """Send this tick's command; SUCCESS at the end, FAILURE (valves neutral) on a timeout, a safe stop or
         an MPC that raised or answered with garbage."""
-        now = state.time
+        now = state.time - (self.leaf.context.held_s - self._held)  # held time (AreaClear?) left out
         t_ref = now - self.start
         if self.fault is not None:
             return self._faulted(self.fault)

@@ -104,6 +104,8 @@ class MissionLog:
         #: each stretch of relief a cut held (behaviours.hard_ground.ReliefEpisode): a second at the same place
         #: and height in a later cycle is hard ground
         self.relief_episodes: list[Any] = []
+        #: each stop for a person or vehicle in the envelope (behaviours.intrusion.AreaClear?): dicts, oldest first
+        self.intrusions: list[dict[str, Any]] = []
 
     # -- writers
     def begin_cycle(self, kind: str, start: float) -> CycleRecord:

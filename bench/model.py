@@ -1,7 +1,9 @@
 """Machine-model benchmark: forward kinematics and Jacobians in bulk (planners evaluate 100k+), and the
 per-tick zone check of ``WithinWorkspace?`` (the body boxes at one pose, their stopping margins and
 their clearance to an exclusion zone, an overhead line and a buried service), beside the body boxes
-alone as its reference."""
+alone as its reference; and ``AreaClear?``'s intrusion check of one tick's scans (``model.intrusion_check_ms``: two
+LiDARs' revolutions, 70k points of ground, the machine and a person, classified and clustered with the persistence
+grid), beside the body-box test of the same points (``model.body_box_rejection_70k_ms``) as its reference."""
 
 from __future__ import annotations
 
@@ -9,6 +11,9 @@ import numpy as np
 
 from earthcut.bench import timed
 from earthcut.model import load_machine
+from earthcut.model.frames import BasePose
+from earthcut.model.grid import GridSpec, HeightMap
+from earthcut.model.intrusion import IntrusionWatch
 from earthcut.model.stopping import stopping_margins
 from earthcut.model.zones import BuriedService, ExclusionZone, OverheadLine, SiteZones, intrusions
 
@@ -47,6 +52,7 @@ def run(quick: bool = False) -> dict[str, float]:
     ticks = 50 if quick else 300
     zone_med, zone_p99, _ = timed(zone_check, ticks)
     box_med, _, _ = timed(lambda: machine.body_boxes(pose), ticks)
+    intrusion_med, intrusion_p99, scan_reject_med = intrusion_check(machine, rng, ticks)
     return {
         "model.fk_jacobian_100k_ms": fk_jac_med,
         "model.fk_jacobian_100k_p99_ms": fk_jac_p99,
@@ -59,4 +65,29 @@ def run(quick: bool = False) -> dict[str, float]:
         "model.zone_check_tick_ms": zone_med,
         "model.zone_check_tick_p99_ms": zone_p99,
         "model.body_boxes_one_pose_ms": box_med,
+        "model.intrusion_check_ms": intrusion_med,
+        "model.intrusion_check_p99_ms": intrusion_p99,
+        "model.body_box_rejection_70k_ms": scan_reject_med,
     }
+
+
+def intrusion_check(machine, rng: np.random.Generator, ticks: int) -> tuple[float, float, float]:
+    """``IntrusionWatch.update`` on a tick's 70k points (the machine swinging at 25 deg/s, a person in the envelope),
+    median and p99 [ms], and the body-box test of the same points, median [ms]."""
+    q = np.array([0.3, *(machine.length_min + machine.length_max) / 2.0])
+    base = BasePose()
+    boxes = machine.body_boxes(q, base)
+    ground = np.column_stack([rng.uniform(-25, 25, (60_000, 2)), 0.02 * rng.standard_normal(60_000)])
+    own = np.concatenate([c + (rng.uniform(-1, 1, (1_000, 3)) * h) @ r.T
+                          for c, r, h in zip(boxes.centres, boxes.rotations, boxes.half_extents)])
+    person = np.array([9.0, 3.0, 0.9]) + rng.uniform(-1, 1, (300, 3)) * [0.3, 0.3, 0.9]
+    points = np.concatenate([ground, own, person])[:70_000]
+    grid = GridSpec.covering((-30.0, 30.0), (-30.0, 30.0), 0.2)
+    estimate = HeightMap(grid, np.zeros(grid.shape))
+    watch = IntrusionWatch(machine)
+    rates = np.array([np.radians(25.0), 0.0, 0.0, 0.0])
+    clock = iter(np.arange(0.0, 1e6, 0.1))
+    watch.update(next(clock), points, q, base, rates, estimate)  # the first map taken in, the grids built
+    med, p99, _ = timed(lambda: watch.update(next(clock), points, q, base, rates, estimate), ticks)
+    reject, _, _ = timed(lambda: boxes.contains(points), ticks)
+    return med, p99, reject

@@ -202,6 +202,7 @@ def mission_results(mission: LoadedMission, backend: Backend, estimate: HeightMa
         "calibration": calibration_source,
         "inspection": inspection_section(log, truth.inspections, spec.target, out),
         "hard_ground": hard_ground_section(log, grid, mask, target, surface, tolerance, source),
+        "intrusions": [dict(record) for record in log.intrusions],  # AreaClear?'s holds (behaviours/intrusion.py)
         "files": {"grids": grids_path.name, "plots": [p.name for p in plot_paths]},
     }
     return results

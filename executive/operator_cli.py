@@ -30,7 +30,9 @@ def add_operator_parsers(sub: Any) -> None:
                                      "inspection, a base move): the machine then holds still, valves neutral")
     p.add_argument("run", metavar="RUN", help="the run's folder (it holds operator.json)")
     p.add_argument("--wait", action="store_true", help="return only once the machine holds (or the run ended)")
-    p = sub.add_parser("resume-run", help="resume the run in RUN paused by earthcut pause, where it was")
+    p = sub.add_parser("resume-run", help="resume the run in RUN paused by earthcut pause, where it was; also the "
+                                          "operator's confirmation that ends a hold for a person or vehicle (715) "
+                                          "once the area is clear")
     p.add_argument("run", metavar="RUN", help="the run's folder (it holds operator.json)")
     p = sub.add_parser("operator", help="be the operator station of the run in RUN: send its heartbeat until Ctrl-C, "
                                         "which sends STOP")

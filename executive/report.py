@@ -67,6 +67,8 @@ class RunReport:
     inspection: dict[str, Any] | None = None  # null when the mission has no inspection or none ran
     #: ground the bucket could not cut: spots, the ROI area left above the target, error against the reachable
     hard_ground: dict[str, Any] | None = None
+    #: each hold for a person or vehicle in the swing envelope (AreaClear?, code 715): when, where, how near, resumed how
+    intrusions: list[dict[str, Any]] = field(default_factory=list)
     files: dict[str, Any] = field(default_factory=dict)  # grids.npz and plots beside the report
     timing: dict[str, Any] = field(default_factory=dict)  # the executive's own tick times, real-time factor
     backend: str | None = None

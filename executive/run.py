@@ -432,6 +432,8 @@ def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selecti
             restore_tree(resume, built.root)
 
     def after_tick(tick: int, now: float) -> None:
+        if station:  # the operator's confirmations (RESUMEs) for AreaClear?'s hold (behaviours/intrusion.py)
+            py_trees.blackboard.Blackboard.set(keys.OPERATOR_CONFIRMATIONS, station.link.accepted.get("resume", 0))
         truth(tick, now)
         progress(tick, now)
         if log is not None:

@@ -52,6 +52,19 @@ class Machine:
 
     # ---------------------------------------------------------------- convenience
 
+    def calibration_path(self, base_dir: str | Path | None = None) -> Path | None:
+        """The machine file's ``calibration`` file, relative to the machine file (``base_dir`` for a machine given
+        inline, whose ``source`` is not its own file); None when it names none."""
+        name = self.spec.calibration
+        if name is None:
+            return None
+        path = Path(name)
+        if path.is_absolute():
+            return path
+        if base_dir is None:
+            base_dir = Path(self.source).parent if self.source != "<inline>" else Path.cwd()
+        return Path(base_dir) / path
+
     @property
     def bucket_capacity(self) -> float:
         return self.spec.bucket.capacity

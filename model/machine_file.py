@@ -265,6 +265,10 @@ class MachineSpec(_Strict):
     link_masses: LinkMasses
     bodies: list[Body] = Field(min_length=1)
     sensors: Sensors
+    calibration: str | None = Field(
+        None, min_length=1, description="this machine's calibration file, relative to the machine file: what "
+                                        "earthcut calibrate writes (calibration.yaml), or YAML sensor -> {xyz, rpy}; "
+                                        "used by a mission that names none (its calibration.file wins)")
 
     @model_validator(mode="after")
     def _names_unique(self) -> "MachineSpec":

@@ -47,19 +47,24 @@ def joint_rate_limits(machine: Machine, q: ArrayLike) -> FloatArray:
 
 
 def part_speed_bounds(machine: Machine, q: ArrayLike, base: BasePose | None = None,
-                      boxes: BoxSet | None = None, vertical: bool = False) -> FloatArray:
+                      boxes: BoxSet | None = None, vertical: bool = False, rates: ArrayLike | None = None,
+                      drive_speed: float | None = None, frames: dict | None = None) -> FloatArray:
     """Per body box (``(..., B)``, batched like ``q``): the fastest any of its points can move at the pose with every
     joint at its largest rate and the crawler driving [m/s]; ``vertical``: the fastest it can move down (the swing
-    and the drive, level, move it sideways only: the boom, stick and bucket joints alone)."""
+    and the drive, level, move it sideways only: the boom, stick and bucket joints alone). ``rates`` (``(..., 4)``,
+    rad/s) and ``drive_speed`` (m/s), when given, replace the largest joint rates and the travel speed (the bound
+    at the rates the joints have now: :mod:`.intrusion`'s envelope); ``frames``: the link frames at ``q`` if the caller
+    has them."""
     q = np.asarray(q, dtype=float)
     base = base or BasePose()
     boxes = boxes if boxes is not None else machine.body_boxes(q, base)
     corners = boxes.corners()  # (..., B, 8, 3)
-    frames = machine.link_transforms(q, base)
-    rates = joint_rate_limits(machine, q)
+    frames = frames if frames is not None else machine.link_transforms(q, base)
+    rates = joint_rate_limits(machine, q) if rates is None else np.abs(np.asarray(rates, dtype=float))
     model = machine.bodies
     links = [model.links[model.names.index(name)] for name in boxes.names]  # boxes may be a selection
-    drive = 0.0 if vertical else float(machine.spec.undercarriage.drive_speed)
+    travel = machine.spec.undercarriage.drive_speed if drive_speed is None else drive_speed
+    drive = 0.0 if vertical else float(travel)
     speed = np.full(corners.shape[:-2], drive)
 
     def lever(origin: FloatArray, axis: FloatArray) -> FloatArray:

@@ -16,11 +16,17 @@ Kinds (``kind:`` key):
   ``wavelength`` (reproducible from ``seed``).
 * ``heightmap`` — a ``.npy`` or ``.csv`` array of heights [m] on a grid of ``cell``
   metres with its lower-left cell centre at ``origin``; bilinear in between.
+* ``landxml`` — a TIN ``surface`` of a LandXML ``file`` (:mod:`.landxml`), a design or a
+  survey in grid coordinates, placed in the site frame by a ``georeference``
+  (:mod:`.georeference`; a mission fills in ``site.georeference``); linear on each face,
+  NaN off the surface. The file is read once per version (:func:`landxml_heights`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -28,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from .georeference import IDENTITY, Georeference
 from .grid import GridSpec
 from .units import degrees
 
@@ -66,7 +73,17 @@ class HeightMapTerrain(_Spec):
     cell: float = Field(gt=0, description="spacing [m]")
 
 
-BaseTerrain = Annotated[PlaneTerrain | SlopeTerrain | SlopeCraterTerrain | HeightMapTerrain,
+class LandXmlTerrain(_Spec):
+    kind: Literal["landxml"]
+    file: Path = Field(description="LandXML 1.2 file of TIN surfaces (points 'northing easting elevation')")
+    surface: str | None = Field(None, description="name of the <Surface> to read; may be left out when the file "
+                                                  "holds one")
+    georeference: Georeference | None = Field(
+        None, description="where the site frame lies in the file's coordinates; default: the mission's "
+                          "site.georeference (without one, the file is in site coordinates)")
+
+
+BaseTerrain = Annotated[PlaneTerrain | SlopeTerrain | SlopeCraterTerrain | HeightMapTerrain | LandXmlTerrain,
                         Field(discriminator="kind")]
 
 
@@ -78,8 +95,8 @@ class UnevenTerrain(_Spec):
     seed: int = 0
 
 
-TerrainSpec = Annotated[PlaneTerrain | SlopeTerrain | SlopeCraterTerrain | HeightMapTerrain | UnevenTerrain,
-                        Field(discriminator="kind")]
+TerrainSpec = Annotated[PlaneTerrain | SlopeTerrain | SlopeCraterTerrain | HeightMapTerrain | LandXmlTerrain
+                        | UnevenTerrain, Field(discriminator="kind")]
 
 
 def _slope(spec: SlopeTerrain, x: FloatArray, y: FloatArray) -> FloatArray:
@@ -114,6 +131,33 @@ def _heightmap(spec: HeightMapTerrain) -> tuple[GridSpec, FloatArray]:
     return GridSpec(origin, spec.cell, values.shape), values
 
 
+@functools.lru_cache(maxsize=8)
+def _landxml_cached(resolved: str, mtime_ns: int, size: int, surface: str | None, given: str) -> object:
+    from .landxml import TinHeights, read_landxml  # noqa: PLC0415 - only where a LandXML terrain is used
+
+    return TinHeights(read_landxml(given, surface))
+
+
+def landxml_heights(file: str | Path, surface: str | None = None) -> Callable[[ArrayLike, ArrayLike], FloatArray]:
+    """The evaluator of a LandXML file's TIN surface, ``z(easting, northing)`` in the file's grid (NaN off it):
+    read, checked and triangle-indexed once per file version (path, modification time and size); a mistake is a
+    :class:`earthcut.model.landxml.LandXmlError` naming ``file`` as given."""
+    path = Path(file)
+    try:
+        stat = path.stat()
+        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    except OSError:
+        key = (str(path), 0, 0)  # read_landxml says what is wrong with it
+    return _landxml_cached(*key, surface, str(path))  # type: ignore[return-value]
+
+
+def landxml_of(spec: object) -> "LandXmlTerrain | None":
+    """The LandXML surface a terrain is (or is an uneven terrain on), else None."""
+    if isinstance(spec, UnevenTerrain):
+        spec = spec.base
+    return spec if isinstance(spec, LandXmlTerrain) else None
+
+
 def heights(spec: TerrainSpec, x: ArrayLike, y: ArrayLike) -> FloatArray:
     """Terrain heights at site points (arrays broadcast)."""
     x = np.asarray(x, dtype=float)
@@ -134,6 +178,10 @@ def heights(spec: TerrainSpec, x: ArrayLike, y: ArrayLike) -> FloatArray:
         xs, ys = grid.x_centres(), grid.y_centres()
         cx, cy = np.clip(x, xs[0], xs[-1]), np.clip(y, ys[0], ys[-1])
         return grid.sample(values, np.stack(np.broadcast_arrays(cx, cy), axis=-1))
+    if isinstance(spec, LandXmlTerrain):
+        georeference = spec.georeference or IDENTITY
+        easting, northing = georeference.to_grid(*np.broadcast_arrays(x, y))
+        return landxml_heights(spec.file, spec.surface)(easting, northing) - georeference.elevation
     if callable(spec):  # z(x, y): a target raised over hard ground (model.hard_ground.FlooredTarget), a function
         return np.broadcast_to(np.asarray(spec(x, y), dtype=float), np.broadcast(x, y).shape)
     raise TypeError(f"unknown terrain {spec!r}")

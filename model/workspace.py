@@ -54,24 +54,29 @@ class WorkspaceSampler:
         self.radius = kinematics.link_lengths[2]
 
     def reach_at_height(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Nearest and farthest tip radius at heights ``z`` (NaN where the tip cannot get there)."""
+        """Nearest and farthest tip radius at heights ``z`` (NaN where the tip cannot get there).
+
+        Height by height, over the arcs whose pin lies within a bucket length of it (a fifth of them or so): the
+        others cannot reach it, so the answer is the one over all arcs, for a fraction of the trigonometry.
+        """
         z = np.atleast_1d(np.asarray(z, dtype=float))
-        s = (z[:, None] - self.pin[None, :, 1]) / self.radius
-        feasible = np.abs(s) <= 1.0
-        phi_a = np.arcsin(np.clip(s, -1.0, 1.0))
-        phi_b = np.pi - phi_a
         r_near = np.full(z.shape, np.nan)
         r_far = np.full(z.shape, np.nan)
-        candidates = []
-        for phi in (phi_a, phi_b):
-            ok = feasible & _angle_in(phi, self.phi_lo[None, :], self.phi_hi[None, :])
-            r = self.pin[None, :, 0] + self.radius * np.cos(phi)
-            candidates.append(np.where(ok, r, np.nan))
-        stacked = np.concatenate(candidates, axis=1)
-        with np.errstate(all="ignore"):
-            any_ok = np.any(np.isfinite(stacked), axis=1)
-            r_near[any_ok] = np.nanmin(stacked[any_ok], axis=1)
-            r_far[any_ok] = np.nanmax(stacked[any_ok], axis=1)
+        pin_z = self.pin[:, 1]
+        for row, height in enumerate(z):  # per table row (a few dozen at most), each over its band of arcs
+            s = (height - pin_z) / self.radius
+            arcs = np.flatnonzero(np.abs(s) <= 1.0)
+            if not arcs.size:
+                continue
+            phi_a = np.arcsin(s[arcs])
+            phi_b = np.pi - phi_a
+            x = self.pin[arcs, 0]
+            lo, hi = self.phi_lo[arcs], self.phi_hi[arcs]
+            r = np.concatenate([np.where(_angle_in(phi, lo, hi), x + self.radius * np.cos(phi), np.nan)
+                                for phi in (phi_a, phi_b)])
+            if np.isnan(r).all():
+                continue
+            r_near[row], r_far[row] = np.nanmin(r), np.nanmax(r)
         return r_near, r_far
 
     def _arcs_through(self, angle: float) -> NDArray[np.bool_]:

@@ -147,3 +147,96 @@ def test_the_validator_locates_a_missing_or_unusable_calibration_file(tmp_path):
     loaded = load_mission(mission)
     assert math.isclose(load_extrinsics(tmp_path / "cal.yaml", loaded.machine).boom_angle_offset,
                         math.radians(0.3395), abs_tol=1e-6)
+
+
+# ----------------------------------------------------------------------------- the machine file's calibration
+
+
+def machine_with_calibration(tmp_path: Path, reference: str | None, mission_calibration: str = "") -> Path:
+    """A mission in ``tmp/missions`` on a copy of hx300 in ``tmp/machines`` whose ``calibration:`` is ``reference``
+    (the calibrate file copied to ``tmp/machines/cal/quick_sim.yaml``); the mission's own ``calibration:`` line
+    if given."""
+    machines, missions = tmp_path / "machines", tmp_path / "missions"
+    (machines / "cal").mkdir(parents=True, exist_ok=True)
+    missions.mkdir(exist_ok=True)
+    shutil.copy(CALIBRATED, machines / "cal" / "quick_sim.yaml")
+    text = (ROOT / "missions" / "machines" / "hx300.yaml").read_text()
+    if reference is not None:
+        text += f"\ncalibration: {reference}   # this machine's calibration\n"
+    (machines / "m.yaml").write_text(text)
+    mission = QUICK.read_text().replace("machine: hx300", "machine: ../machines/m.yaml")
+    if mission_calibration:
+        mission = mission.replace("backend: {kind: sim}", f"{mission_calibration}\n\nbackend: {{kind: sim}}")
+    (missions / "m.yaml").write_text(mission)
+    return missions / "m.yaml"
+
+
+def test_a_machine_files_calibration_is_used_when_the_mission_names_none(machine, tmp_path):
+    from earthcut.executive.mission.runtime import calibration_settings
+
+    loaded = load_mission(machine_with_calibration(tmp_path, "cal/quick_sim.yaml"))
+    expected = tmp_path / "machines" / "cal" / "quick_sim.yaml"  # relative to the machine file, not the mission
+    assert loaded.spec.calibration.file is None
+    settings = calibration_settings(loaded)
+    assert Path(settings.file).resolve() == expected
+    leaf = tick(loaded.machine, settings)
+    assert leaf.status == Status.SUCCESS and stored(keys.CALIBRATION_SOURCE) == settings.file
+    extrinsics = stored(keys.EXTRINSICS)
+    assert same(extrinsics, load_extrinsics(CALIBRATED, machine)) and not extrinsics.nominal
+    assert extrinsics.stereo is not None
+    # without the reference: nominal, as before
+    plain = load_mission(machine_with_calibration(tmp_path / "plain", None))
+    assert calibration_settings(plain).file is None
+
+
+def test_the_missions_own_calibration_wins_over_the_machine_files(machine, tmp_path):
+    from earthcut.executive.mission.runtime import calibration_settings
+
+    own = tmp_path / "missions" / "own.yaml"
+    own.parent.mkdir(parents=True)
+    own.write_text(yaml.safe_dump({name: {"xyz": [0.1, 0.0, 1.0], "rpy": [0.0, 0.0, 5.0]}
+                                   for name in ("cabin_lidar", "boom_lidar", "stereo_camera")}))
+    # the machine file's reference is broken: not looked at when the mission names its own
+    path = machine_with_calibration(tmp_path, "cal/missing.yaml", "calibration: {file: own.yaml}")
+    loaded = load_mission(path)
+    assert Path(calibration_settings(loaded).file).resolve() == own
+    leaf = tick(loaded.machine, calibration_settings(loaded))
+    assert leaf.status == Status.SUCCESS and same(stored(keys.EXTRINSICS), load_extrinsics(own, machine))
+
+
+def test_the_validator_locates_a_bad_machine_file_calibration_in_the_machine_file(tmp_path):
+    path = machine_with_calibration(tmp_path, "cal/missing.yaml")
+    machine_file = tmp_path / "machines" / "m.yaml"
+    line = machine_file.read_text().splitlines().index("calibration: cal/missing.yaml   # this machine's calibration")
+    with pytest.raises(ConfigError) as missing:
+        load_mission(path)
+    (message,) = missing.value.messages
+    assert (Path(message.file).resolve(), message.line, message.path) == (machine_file, line + 1, ("calibration",))
+    assert "calibration file not found" in message.message and "machines/cal/missing.yaml" in message.message
+    other = yaml.safe_load(CALIBRATED.read_text())
+    other["machine"]["name"] = "a 5 t mini excavator"
+    (tmp_path / "machines" / "cal" / "other.yaml").write_text(yaml.safe_dump(other))
+    machine_file.write_text(machine_file.read_text().replace("cal/missing.yaml", "cal/other.yaml"))
+    with pytest.raises(ConfigError) as foreign:
+        load_mission(path)
+    (message,) = foreign.value.messages
+    assert Path(message.file).resolve() == machine_file and message.line == line + 1
+    assert "calibrated on machine 'a 5 t mini excavator'" in message.message
+
+
+def test_an_inline_machines_calibration_is_relative_to_the_mission_and_located_there(machine, tmp_path):
+    from earthcut.executive.mission.runtime import calibration_settings
+
+    spec = yaml.safe_load((ROOT / "missions" / "machines" / "hx300.yaml").read_text())
+    spec["calibration"] = "cal.yaml"
+    doc = yaml.safe_load(QUICK.read_text())
+    doc["machine"] = spec
+    mission = tmp_path / "inline.yaml"
+    mission.write_text(yaml.safe_dump(doc, sort_keys=False))
+    with pytest.raises(ConfigError) as missing:
+        load_mission(mission)
+    (message,) = missing.value.messages
+    assert message.file == str(mission) and message.path == ("machine", "calibration")
+    assert "calibration file not found" in message.message
+    shutil.copy(CALIBRATED, tmp_path / "cal.yaml")
+    assert Path(calibration_settings(load_mission(mission)).file).resolve() == tmp_path / "cal.yaml"

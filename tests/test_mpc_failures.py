@@ -97,3 +97,25 @@ def test_running_out_of_iterations_stops_safely_and_continues(machine, setting):
     assert_safe_stop(result, MpcError.MAX_ITERATIONS)
     assert "iterations" in result.reason
     assert result.iterations == 1
+
+
+def test_real_time_budget_bounds_the_solve_only_on_a_real_time_backend(machine, setting):
+    """A budget far below one iteration's time stops the solve at its first iteration on a real-time backend; in
+    simulation (the default, and after bound_solve_time(False)) the same plugin solves to the end."""
+    reference, p = setting
+    far = machine.mid_stroke()
+    plugin = OsqpMpc(machine, OsqpMpc.Config(realtime_budget_s=1e-7))
+    simulated = plugin.step(0.0, far, p, reference, 0.0)
+    assert simulated.ok and simulated.solver_status == "solved" and simulated.iterations > 2
+
+    plugin.reset()
+    plugin.bound_solve_time(True)
+    bounded = plugin.step(0.0, far, p, reference, 0.0)
+    assert_safe_stop(bounded, MpcError.MAX_ITERATIONS)
+    assert "time limit" in bounded.reason and bounded.iterations <= 2
+
+    plugin.reset()
+    plugin.bound_solve_time(False)
+    again = plugin.step(0.0, far, p, reference, 0.0)
+    assert again.ok and again.iterations == simulated.iterations
+    assert np.allclose(again.command, simulated.command, atol=1e-9)

@@ -21,7 +21,7 @@ from earthcut.model.machine import load_machine
 from earthcut.model.messages import MachineState
 from earthcut.model.stopping import stopping_margins
 from earthcut.model.zones import TICK_STEP, ExclusionZone, OverheadLine, SiteZones
-from earthcut.plugins.planning.zone_swing import choose_swing, swing_blocker
+from earthcut.plugins.planning.zone_swing import choose_swing, path_blocker, swing_blocker
 
 SLACK = TICK_STEP * math.sqrt(3) / 2  # the lattice's slack at the tick's spacing, at most
 
@@ -130,3 +130,37 @@ def test_the_swing_to_the_dump_goes_the_other_way_round_a_zone_on_the_direct_sid
     other = ExclusionZone("shed", np.array([[7 * c - 1, 7 * s - 1], [7 * c + 1, 7 * s - 1], [7 * c + 1, 7 * s + 1],
                                             [7 * c - 1, 7 * s + 1]]))
     assert choose_swing(machine, [zone, other], base, cut, dump) == (None, "skip")
+
+
+def test_an_a_star_path_that_reaches_over_a_zone_between_clear_ends_is_found(machine):
+    """The swing check sees the path's ends only: a lift that stretches the arm out over a zone on its way between
+    two tucked shapes is clear to it; the path check finds the zone at that knot. The zone starts 3 m beyond where
+    forward kinematics (not the check) puts the stretched bucket's tip, 11.06 m out at swing 0: within the bucket's
+    stopping distance at that pose (some 4 m), beyond the tucked arm's."""
+    base = BasePose()
+    tucked = np.array([0.0, machine.length_min[0], machine.length_max[1], machine.length_min[2]])
+    stretched = np.array([0.0, 0.5 * (machine.length_min[0] + machine.length_max[0]), machine.length_min[1],
+                          machine.length_min[2]])
+    tip = machine.kinematics.planar(stretched[None]).tip[0]
+    assert tip[0] > 10.5  # the stretched tip; the tucked one is within a metre of the swing axis
+    near, far = tip[0] + 3.0, tip[0] + 5.0
+    zone = ExclusionZone("trench box", np.array([[near, -1.0], [far, -1.0], [far, 1.0], [near, 1.0]]))
+    path = np.array([tucked, stretched, tucked])
+    assert swing_blocker(machine, [zone], base, tucked, tucked) is None
+    assert path_blocker(machine, [zone], base, path) == ("trench box", 1)
+    assert path_blocker(machine, [zone], base, path[[0, 2]]) is None
+    assert path_blocker(machine, [], base, path) is None
+
+
+def test_a_path_of_two_far_apart_knots_is_checked_all_along_its_swing(machine):
+    """Knots 150 deg apart with the zone half-way (the swing test's zone): densified, the path meets it."""
+    base = BasePose()
+    cut, dump = machine.mid_stroke(0.0), machine.mid_stroke(math.radians(-150.0))
+    c, s = math.cos(math.radians(-75)), math.sin(math.radians(-75))
+    zone = ExclusionZone("skip", np.array([[7 * c - 1, 7 * s - 1], [7 * c + 1, 7 * s - 1], [7 * c + 1, 7 * s + 1],
+                                            [7 * c - 1, 7 * s + 1]]))
+    found = path_blocker(machine, [zone], base, np.array([cut, dump]))
+    assert found == ("skip", 0)
+    the_long_way = dump.copy()
+    the_long_way[0] = math.radians(210.0)
+    assert path_blocker(machine, [zone], base, np.array([cut, the_long_way])) is None

@@ -26,6 +26,7 @@ from __future__ import annotations
 import collections
 import csv
 import math
+import sys
 import threading
 import traceback
 from collections.abc import Callable
@@ -55,6 +56,11 @@ FaultSink = Callable[[int, str, str, float, bool], None]  # code, source, messag
 
 _SENSORS = frozenset(SENSOR_FRAMES)
 HEARTBEAT_PERIOD = 0.05
+#: the interpreter's thread switch interval while an I/O thread runs [s] (Python's default is 0.005). A cycle
+#: gives the interpreter up at every send and receive and waits for it again each time; while the tree is busy in
+#: Python (a checkpoint's pickling) each wait lasts a whole interval, and a cycle of some 20 of them stretched to
+#: 82 ms with the default on the emulator runs (docs/can-protocol.md)
+IO_SWITCH_INTERVAL = 0.001
 TRAVEL_PERIOD = 0.1
 
 
@@ -284,14 +290,21 @@ class IoThread:
         self.io, self.clock, self.on_fault = io, clock, on_fault
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name="earthcut-can-io", daemon=True)
+        self._switch_interval: float | None = None  # the process's own, given back at stop()
 
     def start(self) -> None:
+        """Start the cycle, with the interpreter's switch interval at most :data:`IO_SWITCH_INTERVAL`."""
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch_interval, IO_SWITCH_INTERVAL))
         self.thread.start()
 
     def stop(self) -> None:
         self._stop.set()
         if self.thread.is_alive() and threading.current_thread() is not self.thread:
             self.thread.join(timeout=1.0)
+        if self._switch_interval is not None:
+            sys.setswitchinterval(self._switch_interval)
+            self._switch_interval = None
 
     def alive(self) -> bool:
         return self.thread.is_alive() and not self._stop.is_set()

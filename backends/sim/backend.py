@@ -39,12 +39,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from earthcut.backends.base import Backend, BackendConfig, GroundTruth, SiteSetup
+from earthcut.model.calibration.board import BoardSpec
 from earthcut.model.calibration.extrinsics import Extrinsics
 from earthcut.model.frames import BasePose, Transform
 from earthcut.model.machine import Machine
 from earthcut.model.messages import ActuatorCommand, Fault, FaultSeverity, LidarScan, MachineState, StereoPair
 
 from .arm import ArmFrame, arm_frame, lengths_and_arms
+from .board import PlacedBoard
 from .camera import StereoRenderer
 from .config import SimConfig
 from .crawler import DrivePlan, OdometryError, SlippingDrive, settled_tilt
@@ -52,11 +54,13 @@ from .fault_injection import InjectedFaults
 from .hydraulics_sim import ActuatorModel
 from .lidar import LidarSensor, Scatterer, TerrainBlocks
 from .monitor import MeasurementMonitor
+from .obstacles import SiteObstacles
 from .loads import LoadModel, pressures_from_torques, rock_force
 from .proprioception import Proprioception
 from .repose import Repose
 from .soil import Edge, SoilModel
 from .terrain import Terrain, resample
+from .raw_camera import true_rig
 from .true_lidars import BOOM_ANGLE_BIAS_DEG, true_lidar_mounts
 from .world import ArmWorld, CollisionGround
 
@@ -142,10 +146,15 @@ class SimBackend(Backend):
         self._rigid = {name: tuple(i for i, link in enumerate(machine.bodies.links)
                                    if link == getattr(sensors, name).link) for name in self.lidars}
         self.blocks = TerrainBlocks(self.terrain) if self.lidars else None
-        self.camera = StereoRenderer(sensors.stereo_camera, config.camera) if config.camera.enabled else None
+        # with mount_errors the camera is the pair as it truly is (raw: its lenses and right camera off the data
+        # sheet, backends/sim/raw_camera.py; its pairs still carry the data sheet's intrinsics and baseline)
+        rig = (true_rig(sensors.stereo_camera, config.camera.width, config.camera.height)
+               if config.mount_errors else None)
+        self.camera = StereoRenderer(sensors.stereo_camera, config.camera, rig) if config.camera.enabled else None
 
         # -- rehearsed faults (what they do to the data) and the monitor (what the data shows)
         self.injected = InjectedFaults.from_config(config.faults)
+        self.obstacles = SiteObstacles(config.obstacles)  # people and vehicles the LiDARs see (truth only)
         self.monitor = (MeasurementMonitor(machine, self.dt, config.monitor,
                                            {name: 1.0 / lidar.rate for name, lidar in self.lidars.items()})
                         if config.monitor.enabled else None)
@@ -172,6 +181,7 @@ class SimBackend(Backend):
         self._true_mounts: dict[str, Transform] = true_lidar_mounts(machine) if config.mount_errors else {}
         self._boom_bias = math.radians(BOOM_ANGLE_BIAS_DEG) if config.mount_errors else 0.0
         self._boxes_cache = None
+        self._board: PlacedBoard | None = None  # a checkerboard held in the scene (place_board)
         self._relief_steps = np.zeros(4, dtype=int)
         self._relief_after = int(RELIEF_WARNING_AFTER / self.dt)  # steps
         self._contact_active: set[str] = set()
@@ -252,7 +262,8 @@ class SimBackend(Backend):
             return None
         assert self.camera is not None
         true_pose = self._sensor_pose("stereo_camera", "true")
-        left, right = self.camera.render(self.terrain, true_pose, self._rng_camera, self._boxes(), self.cfg.noise_scale)
+        left, right = self.camera.render(self.terrain, true_pose, self._rng_camera, self._boxes(), self.cfg.noise_scale,
+                                         self._board)
         return self._stereo_pair(left, right)
 
     def stereo_snapshot(self) -> Callable[[], StereoPair] | None:
@@ -271,9 +282,10 @@ class SimBackend(Backend):
         true_pose, boxes, noise = self._sensor_pose("stereo_camera", "true"), self._boxes(), self.cfg.noise_scale
         rng = np.random.default_rng(int(self._rng_camera.integers(2**63)))
         pair = self._stereo_pair(np.empty(0, np.uint8), np.empty(0, np.uint8))
+        board = self._board
 
         def render() -> StereoPair:
-            left, right = camera.render(ground, true_pose, rng, boxes, noise)
+            left, right = camera.render(ground, true_pose, rng, boxes, noise, board)
             return dataclasses.replace(pair, left=left, right=right)
 
         return render
@@ -372,7 +384,8 @@ class SimBackend(Backend):
 
     def ground_truth(self) -> GroundTruth:
         return GroundTruth(time=self.now(), grid=self.terrain.grid, heights=self.terrain.heights.copy(),
-                           state=self._true_state(), bucket_soil=self.soil.bucket)
+                           state=self._true_state(), bucket_soil=self.soil.bucket,
+                           obstacles=self.obstacles.truth(self.now(), self.terrain.height_at))
 
     def true_state(self) -> MachineState:
         return self._true_state()
@@ -384,6 +397,20 @@ class SimBackend(Backend):
                  "pushed": s.pending}
         parts["total"] = sum(parts.values())
         return parts
+
+    def place_board(self, pose: Transform | None, size: BoardSpec | None = None) -> PlacedBoard | None:
+        """Hold a checkerboard at ``pose`` (board frame -> site; None takes it away): ``size`` is its pattern and
+        outline (:class:`~earthcut.model.calibration.board.BoardSpec`: inner corners, square, white border;
+        default 7 x 10 corners of 10 cm, 1.2 m x 0.9 m). From the next pair and scan on the camera draws it (in
+        front of the ground, behind the machine where the machine is nearer) and the LiDARs see it as a thin plane
+        (:mod:`.board`); a snapshot keeps it. Returns the placed board."""
+        self._board = None if pose is None else PlacedBoard(size or BoardSpec(), pose)
+        return self._board
+
+    @property
+    def board(self) -> PlacedBoard | None:
+        """The checkerboard held in the scene (:meth:`place_board`), if any."""
+        return self._board
 
     def place_arm(self, q: FloatArray) -> None:
         """Put the arm at configuration ``q`` at rest (a simulator's reset, for tests and scripts)."""
@@ -743,8 +770,9 @@ class SimBackend(Backend):
     def _scan(self, name: str, lidar: LidarSensor) -> LidarScan:
         assert self.blocks is not None
         true_pose = self._sensor_pose(name, "true")
-        points = lidar.scan(self.terrain, self.blocks, true_pose, self._boxes(), self._lidar_rng[name],
-                            self.cfg.noise_scale, self._scatterers(), self._rigid[name])
+        boxes = self.obstacles.with_machine(self._boxes(), self.now(), self.terrain.height_at)
+        points = lidar.scan(self.terrain, self.blocks, true_pose, boxes, self._lidar_rng[name],
+                            self.cfg.noise_scale, self._scatterers(), self._rigid[name], board=self._board)
         if self.cfg.scan_pose == "true":
             pose, base = true_pose, self._base
         else:

@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 from earthcut.backends.base import BackendConfig
 from earthcut.model.units import degrees
 
+from .obstacles import ObstacleSpec
 from .soil_presets import SoilParameters, preset
 from .valves import ValveParameters
 
@@ -205,9 +206,11 @@ class SimConfig(BackendConfig):
         "measured", description="LiDAR scan poses from the measured (noisy) or the true configuration")
     mount_errors: bool = Field(
         False, description="mount the LiDARs where they truly are (backends/sim/true_lidars.py: centimetres and "
-                           "tenths of a degree off the machine file) and give the boom IMU a 0.35 deg zero error, as "
-                           "the calibration run (earthcut calibrate sim) has them; the scans and pairs still carry "
-                           "nominal poses: a calibration file puts them right (docs/calibration.md)")
+                           "tenths of a degree off the machine file), give the boom IMU a 0.35 deg zero error and "
+                           "render the stereo camera raw (its lenses and right camera off the data sheet, "
+                           "backends/sim/raw_camera.py), as the calibration run (earthcut calibrate sim) has them; "
+                           "the scans and pairs still carry nominal poses, intrinsics and baseline: a calibration "
+                           "file puts them right (docs/calibration.md)")
     valves: ValveSettings = Field(default_factory=ValveSettings)
     valve_pressure_drop_bar: Annotated[float, Field(ge=0, le=100)] = Field(
         15.0, description="supply-side pressure drop across a fully open valve [bar]")
@@ -218,6 +221,10 @@ class SimConfig(BackendConfig):
     faults: list[FaultSpec] = Field(
         default_factory=list, description="raw sensor and actuator faults to rehearse (docs/sim.md)")
     monitor: MonitorSettings = Field(default_factory=lambda: MonitorSettings())
+
+    # -- people and vehicles on the site (backends/sim/obstacles.py)
+    obstacles: list[ObstacleSpec] = Field(
+        default_factory=list, description="people and vehicles that come onto the site: boxes the LiDARs see")
 
     @field_validator("faults")
     @classmethod

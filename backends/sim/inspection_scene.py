@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from earthcut.model import terrain as terrain_specs
 from earthcut.model.frames import Transform
+from earthcut.model.calibration.lens import StereoRig
 from earthcut.model.grid import GridSpec
 from earthcut.model.inspection_pose import camera_pose, inspection_configuration
 from earthcut.model.machine import Machine, load_machine
@@ -101,19 +102,21 @@ def render_sweep(scenario: Scenario | terrain_specs.TerrainSpec = "smooth_slope"
                  swing_sigma: float = math.radians(0.5), pitch_sigma: float = math.radians(0.1),
                  seed: int = 0, cell: float = 0.02, noise_scale: float = 1.0,
                  camera: CameraSettings | None = None, machine: Machine | None = None,
-                 roi: FloatArray | None = None) -> InspectionScene:
+                 roi: FloatArray | None = None, rig: StereoRig | None = None) -> InspectionScene:
     """Render an inspection sweep over a scenario's ground.
 
     ``swing_sigma`` and ``pitch_sigma`` are the 1-sigma errors of the swing and boom
     angles the pose priors are computed from (independent per pair); ``cell`` is the
-    true ground's grid (bilinear in between).
+    true ground's grid (bilinear in between). With ``rig`` the camera is raw (:class:`StereoRenderer`'s rig: the
+    pair as it truly is, :func:`.raw_camera.true_rig`), the pairs still labelled with the data sheet's intrinsics
+    and baseline, as the mission sim's with ``mount_errors``.
     """
     machine = machine or load_machine()
     spec = fig9_terrain(scenario) if isinstance(scenario, str) else scenario
     grid = GridSpec.covering((1.0, 11.0), (-6.0, 6.0), cell)
     xs, ys = grid.centres()
     terrain = Terrain(grid, terrain_specs.heights(spec, xs, ys))
-    renderer = StereoRenderer(machine.spec.sensors.stereo_camera, camera)
+    renderer = StereoRenderer(machine.spec.sensors.stereo_camera, camera, rig)
     rng = np.random.default_rng(seed)
     image_rng = np.random.default_rng(seed + 1)
     swings = np.linspace(-swing_range / 2.0, swing_range / 2.0, pairs)

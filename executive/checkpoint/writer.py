@@ -88,6 +88,7 @@ class Checkpointer:
     def write(self, runner: RunnerState, mark: tuple[int, int, int]) -> None:
         """Save the run now; a failure to write is reported and the run goes on (it loses only resumability)."""
         start = self.wall_clock()
+        marks = {"capture": start}
         checkpoint = store.Checkpoint(
             mission_file=self.identity.mission_file, mission_digest=self.identity.mission_digest,
             options=self.identity.options, resumed=self.identity.resumed, started_at=self.identity.started_at,
@@ -97,6 +98,7 @@ class Checkpointer:
             context={name: getattr(self.context, name) for name in CONTEXT_FIELDS},
             plugins={family: plugin.state_dict() for family, plugin in self.plugins.items()},
             backend_state=self.backend.snapshot(), recorders=self.recorders)
+        marks["write"] = self.wall_clock()
         try:
             size = store.write(self.folder, checkpoint, shared_objects(self.backend, self.context, self.plugins))
         except Exception as exc:  # noqa: BLE001 - a full disk or an unpicklable value must not end the mission
@@ -108,8 +110,10 @@ class Checkpointer:
             return
         self._saved = mark
         self.written += 1
+        end = self.wall_clock()
         self.last = {"machine_time_s": checkpoint.machine_time, "cycles_done": mark[0], "bytes": size,
-                     "write_ms": (self.wall_clock() - start) * 1e3, "written": self.written}
+                     "write_ms": (end - start) * 1e3, "capture_ms": (marks["write"] - start) * 1e3,
+                     "written": self.written}
 
     def report(self) -> dict[str, Any] | None:
         if self.last is None and self.failed is None:

@@ -8,7 +8,9 @@ Each failing check points at the exact item (``base_locations[2]``, ``roi.vertic
   most :data:`MAX_ROI_EXTENT` across, a polygonal dump area :data:`MAX_DUMP_EXTENT`): the
   checks below sample them every few decimetres, so a mistyped size (``width: 2e9``) would
   otherwise take the loader's memory and time,
-* the ground and the target have a finite height wherever the checks below look,
+* the ground and the target have a finite height wherever the checks below look; a LandXML
+  surface, ground or target, covers the site area (the backend models every cell of the ground, and
+  the planners look at the target all along an excavation plane, not only in the ROI),
 * every point of the ROI (its outline, sampled every half metre, and a grid inside)
   can be worked from at least one base location — at the height of both the initial
   ground (to cut it) and the target (to grade it),
@@ -36,7 +38,8 @@ from earthcut.model.dump_area import SWING_CLEARANCE, can_dump_over, envelope_cl
 from earthcut.model.frames import BasePose
 from earthcut.model.reach import reach, sample_outline
 from earthcut.model.machine import Machine
-from earthcut.model.terrain import heights
+from earthcut.model.georeference import IDENTITY
+from earthcut.model.terrain import heights, landxml_heights, landxml_of
 from earthcut.model.yamlfile import DataPath, Located, LocatedData
 
 from . import polygon
@@ -258,6 +261,8 @@ class _Checker:
         every comparison below or break the reach table's lookup.
         """
         spec = self.spec
+        if not self.landxml_covers():
+            return False
         points = np.vstack([self.cut_points, [[b.x, b.y] for b in spec.base_locations], self.dump_points])
         ok = True
         for path, terrain in ((("site", "ground"), spec.site.ground), (("target",), spec.target)):
@@ -269,6 +274,50 @@ class _Checker:
                                  f"height-map value)")
                 ok = False
         return ok
+
+    def landxml_covers(self) -> bool:
+        """A LandXML ground or target covers the site area: its cells' centres (at most 400 a side, the outermost
+        always) and the ROI (its outline every 0.25 m and a grid inside); located at the terrain's file."""
+        spec = self.spec
+        ok = True
+        points = np.vstack([self.site_points, self.roi_points])
+        for path, terrain in ((("site", "ground"), spec.site.ground), (("target",), spec.target)):
+            surface = landxml_of(terrain)
+            if surface is None:
+                continue
+            z = heights(terrain, points[:, 0], points[:, 1])
+            bad = np.flatnonzero(~np.isfinite(z))
+            if not bad.size:
+                continue
+            x, y = points[bad[0]]
+            georeference = surface.georeference or IDENTITY
+            e, n = georeference.to_grid(x, y)
+            e0, e1, n0, n1 = landxml_heights(surface.file, surface.surface).bounds  # type: ignore[attr-defined]
+            name = f"surface {surface.surface!r}" if surface.surface else "the surface"
+            self.error(path + ("file",) if terrain is surface else path + ("base", "file"),
+                       f"{name} of {surface.file.name} does not cover the site area: no height at site ({x:.2f}, "
+                       f"{y:.2f}) "
+                       f"= grid E {e:.2f}, N {n:.2f} (the surface spans E {e0:.2f} to {e1:.2f}, N {n0:.2f} to "
+                       f"{n1:.2f}; see site.georeference)")
+            ok = False
+        return ok
+
+    @functools.cached_property
+    def site_points(self) -> np.ndarray:
+        """Centres of the site's cells, at most 400 along each axis (the first and last always)."""
+        area, cell = self.spec.site.area, self.spec.site.cell
+        axes = []
+        for lo, hi in (area.x, area.y):
+            count = max(int(round((hi - lo) / cell)), 1)
+            index = np.unique(np.linspace(0, count - 1, min(count, 400)).round())
+            axes.append(lo + (index + 0.5) * (hi - lo) / count)
+        xx, yy = np.meshgrid(*axes)
+        return np.column_stack([xx.ravel(), yy.ravel()])
+
+    @functools.cached_property
+    def roi_points(self) -> np.ndarray:
+        """The ROI's outline every 0.25 m and the cut points inside it."""
+        return np.vstack([sample_outline(self.polygon, 0.25)[0], self.cut_points])
 
     # ------------------------------------------------------------------ reach
 

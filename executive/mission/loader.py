@@ -28,7 +28,9 @@ from earthcut.model.dump_area import DumpArea
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.machine import Machine, build_machine, load_machine
-from earthcut.model.terrain import HeightMapTerrain, TerrainSpec, UnevenTerrain, heights, rasterize
+from earthcut.model.georeference import Georeference
+from earthcut.model.terrain import (HeightMapTerrain, LandXmlTerrain, TerrainSpec, UnevenTerrain, heights,
+                                    landxml_heights, rasterize)
 from earthcut.model.zones import SiteZones
 from earthcut.model.yamlfile import (ConfigError, DataPath, Located, LocatedData,
                                      read_yaml, validate)
@@ -247,16 +249,19 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
 
 
 def _resolve_terrain_files(spec: Mission, located: LocatedData, base_dir: Path, errors: list[Located]) -> Mission:
-    ground = _resolve_terrain(spec.site.ground, ("site", "ground"), located, base_dir, errors)
-    target = _resolve_terrain(spec.target, ("target",), located, base_dir, errors)
+    georeference = spec.site.georeference
+    ground = _resolve_terrain(spec.site.ground, ("site", "ground"), located, base_dir, errors, georeference)
+    target = _resolve_terrain(spec.target, ("target",), located, base_dir, errors, georeference)
     return spec.model_copy(update={"site": spec.site.model_copy(update={"ground": ground}), "target": target})
 
 
 def _resolve_terrain(terrain: TerrainSpec, path: DataPath, located: LocatedData, base_dir: Path,
-                     errors: list[Located]) -> TerrainSpec:
+                     errors: list[Located], georeference: Georeference | None = None) -> TerrainSpec:
     if isinstance(terrain, UnevenTerrain):
-        base = _resolve_terrain(terrain.base, path + ("base",), located, base_dir, errors)
+        base = _resolve_terrain(terrain.base, path + ("base",), located, base_dir, errors, georeference)
         return terrain.model_copy(update={"base": base})
+    if isinstance(terrain, LandXmlTerrain):
+        return _resolve_landxml(terrain, path, located, base_dir, errors, georeference)
     if not isinstance(terrain, HeightMapTerrain):
         return terrain
     file = terrain.file if terrain.file.is_absolute() else base_dir / terrain.file
@@ -275,14 +280,56 @@ def _resolve_terrain(terrain: TerrainSpec, path: DataPath, located: LocatedData,
     return resolved
 
 
+def _resolve_landxml(terrain: LandXmlTerrain, path: DataPath, located: LocatedData, base_dir: Path,
+                     errors: list[Located], georeference: Georeference | None) -> LandXmlTerrain:
+    """A LandXML terrain with its file relative to the mission's folder and the site's georeference, read once here
+    (and cached): a mistake in the file is located in it, with a pointer at the terrain's ``file``; a surface the
+    file lacks is located at ``surface``; a file naming another EPSG code than ``site.georeference.crs`` is refused."""
+    from earthcut.model.landxml import LandXmlError  # noqa: PLC0415 - only for a mission with a LandXML terrain
+
+    file = terrain.file if terrain.file.is_absolute() else base_dir / terrain.file
+    where = path + ("file",)
+    if not _is_file(file):
+        errors.append(located.locate(where, message=f"LandXML file not found: {file}"))
+        return terrain
+    resolved = terrain.model_copy(update={"file": file, "georeference": terrain.georeference or georeference})
+    try:
+        surface = landxml_heights(file, terrain.surface).surface  # type: ignore[attr-defined]
+    except LandXmlError as exc:
+        if exc.kind == "surface":
+            at = path + ("surface",) if _exists(located, path + ("surface",)) else where
+            errors.append(located.locate(at, message=f"{exc.message} ({exc.file}:{exc.line})"))
+        else:
+            errors.append(located.locate(where, message=f"the LandXML file {file} has a mistake (below)"))
+            errors.append(Located(exc.file, exc.line, exc.column, exc.element, exc.message))
+        return resolved
+    except (OSError, UnicodeError) as exc:
+        errors.append(located.locate(where, message=f"cannot read LandXML file {file}: {exc}"))
+        return resolved
+    given = resolved.georeference
+    if surface.epsg is not None and given is not None and given.epsg() is not None and given.epsg() != surface.epsg:
+        crs_path = ("site", "georeference", "crs") if terrain.georeference is None else path + ("georeference", "crs")
+        errors.append(located.locate(crs_path, message=f"{given.crs!r} is not the coordinate system of {file} "
+                                                       f"(EPSG:{surface.epsg})"))
+    return resolved
+
+
 def _check_calibration_file(spec: Mission, located: LocatedData, base_dir: Path, machine: Machine,
                             errors: list[Located]) -> None:
-    """A referenced calibration file must exist, parse, name every sensor and belong to the mission's machine."""
+    """A referenced calibration file must exist, parse, name every sensor and belong to the mission's machine: the
+    mission's ``calibration.file``, or where it names none the machine file's ``calibration`` (located there)."""
     name = spec.calibration.file
+    where: DataPath = ("calibration", "file")
     if name is None:
-        return
-    file = Path(name) if Path(name).is_absolute() else base_dir / name
-    where = ("calibration", "file")
+        file = machine.calibration_path()
+        if file is None:
+            return
+        if isinstance(spec.machine, str):  # a machine file: its own line
+            located, where = read_yaml(Path(machine.source)), ("calibration",)
+        else:  # inline: the mission's machine: section
+            where = ("machine", "calibration")
+    else:
+        file = Path(name) if Path(name).is_absolute() else base_dir / name
     if not _is_file(file):
         errors.append(located.locate(where, message=f"calibration file not found: {file}"))
         return

@@ -48,10 +48,12 @@ def mission_shares(mission: LoadedMission) -> list[WorkShare]:
 
 
 def calibration_settings(mission: LoadedMission) -> Calibration:
-    """The mission's calibration section with the file's path made absolute (relative to the mission file)."""
+    """The mission's calibration section with the file's path made absolute (relative to the mission file); where
+    the mission names no file, the machine file's ``calibration`` (relative to the machine file), if any."""
     calibration = mission.spec.calibration
     if calibration.file is None:
-        return calibration
+        machine_file = mission.machine.calibration_path()
+        return calibration if machine_file is None else calibration.model_copy(update={"file": str(machine_file)})
     path = Path(calibration.file)
     if not path.is_absolute():
         path = Path(mission.path).parent / path

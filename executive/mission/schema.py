@@ -16,6 +16,7 @@ from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Fiel
                       model_validator)
 
 from earthcut.model.dump_area import PILE_CLEARANCE
+from earthcut.model.georeference import Georeference
 from earthcut.model.machine_file import MachineSpec
 from earthcut.model.terrain import TerrainSpec
 from earthcut.model.units import degrees
@@ -81,7 +82,11 @@ class Site(_Strict):
 
     area: SiteArea
     cell: float = Field(0.1, gt=0, le=1.0, description="grid spacing the backend models the ground with [m]")
-    ground: TerrainSpec = Field(description="initial terrain (plane, slope, slope_crater, uneven or heightmap)")
+    ground: TerrainSpec = Field(description="initial terrain (plane, slope, slope_crater, uneven, heightmap or "
+                                            "landxml)")
+    georeference: Georeference | None = Field(
+        None, description="where the site frame lies in the projected coordinate system the LandXML files (landxml "
+                          "terrains) are written in; leave out when they are in site coordinates")
 
 
 # ----------------------------------------------------------------------------- region of interest
@@ -299,6 +304,10 @@ class ExecutiveSettings(_Strict):
     operator_station: OperatorStationSettings | None = Field(
         None, description="listen for an operator station's heartbeat, STOP, PAUSE and RESUME (earthcut stop, "
                           "pause, resume-run, operator); leave out for none")
+    area_watch: bool = Field(True, description="the default tree's AreaClear? guard: LiDAR points in the swing "
+                                               "envelope the map does not explain (a person, a vehicle) hold the "
+                                               "machine until the area is clear and an operator confirms "
+                                               "(docs/site-safety.md)")
 
 
 class Calibration(_Strict):

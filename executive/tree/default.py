@@ -13,7 +13,7 @@ one, so ``earthcut tree --format yaml`` shows an author exactly what to start fr
     ├── UpdateLandscape                      -- mapping, every tick
     └── Task (Sequence, memory)
         ├── Preflight: BackendHealthy?, CalibrationLoaded?, TargetReachable?, MapCoversRoi
-        ├── SafetyGuard (EternalGuard: EstopClear?, SensorsFresh?, WithinWorkspace?)
+        ├── SafetyGuard (EternalGuard: EstopClear?, SensorsFresh?, WithinWorkspace?, AreaClear?)
         │   └── BaseLocations (Sequence, memory)
         │       ├── ForEachBaseLocation (ForEach /mission/base_locations)
         │       │   └── AtBaseLocation (Sequence, memory)
@@ -142,8 +142,11 @@ def default_tree_document(mission: Mission) -> dict[str, Any]:
             "Retry": {"name": "RevisitRounds", "num_failures": REVISIT_ROUNDS, "child": revisit_round}}}},
         "AllBaseLocationsFinished",
     ])
+    conditions = ["EstopClear", "SensorsFresh", "WithinWorkspace"]
+    if mission.executive.area_watch:  # people and vehicles in the envelope hold the machine (behaviours/intrusion.py)
+        conditions.append("AreaClear")
     guard = {"EternalGuard": {"name": "SafetyGuard",
-                              "conditions": ["EstopClear", "SensorsFresh", "WithinWorkspace"],
+                              "conditions": conditions,
                               "child": rounds}}
     task = _sequence("Task", [{"Subtree": "Preflight"}, guard, "Report"])
     root = {"Parallel": {"name": "Mission", "policy": "success_on_selected", "selected": ["Task"],

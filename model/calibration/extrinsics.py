@@ -10,8 +10,10 @@ leaves re-pose what it hands them from the measured configuration and these extr
 The boom angle's correction turns the boom link about its foot pin (its y axis) by ``offset``:
 ``boom(theta - offset) = boom(theta) @ rot_y(offset)``, as :meth:`.boom_frames.BoomFrames.joint` has it.
 Two file formats are read (:func:`extrinsics_from_document`): what ``earthcut calibrate`` writes (its
-``sensors_to_vehicle`` section, or ``lidar_lidar`` for the offset) and the simple mapping
-``{sensor: {xyz: [m], rpy: [deg]}}`` (each mount in its link frame, no offset).
+``sensors_to_vehicle`` section, or ``lidar_lidar`` for the offset, and its ``stereo_camera`` section: both lenses'
+intrinsics and distortion and the right camera's pose, :attr:`Extrinsics.stereo`) and the simple mapping
+``{sensor: {xyz: [m], rpy: [deg]}}`` (each mount in its link frame, no offset, no lenses: the pairs stay as the
+backend gives them).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike
 
+from earthcut.model.calibration.lens import Lens, StereoRig
 from earthcut.model.frames import BasePose, Transform, rot_y
 from earthcut.model.machine import Machine
 from earthcut.model.messages import LidarScan, StereoPair
@@ -45,13 +48,16 @@ class ExtrinsicsError(ValueError):
 @dataclass(frozen=True)
 class Extrinsics:
     """Per sensor its link (``cabin``, ``boom``, ...) and mount (sensor -> link); the boom-angle offset [rad]
-    (measured minus true); where they came from (``"nominal"`` or a file's path)."""
+    (measured minus true); where they came from (``"nominal"`` or a file's path); and the stereo camera's
+    calibrated lenses and right-from-left pose (``stereo``, from a calibrate file; None: the backend's rectified
+    pairs are used as they come, with their intrinsics and baseline)."""
 
     links: Mapping[str, str]
     mounts: Mapping[str, Transform]
     boom_angle_offset: float = 0.0
     source: str = "nominal"
     nominal: bool = field(default=False, compare=False)
+    stereo: StereoRig | None = field(default=None, compare=False)
 
     @classmethod
     def from_machine(cls, machine: Machine, sensors: tuple[str, ...] = SENSORS) -> "Extrinsics":
@@ -141,6 +147,40 @@ def _numbers(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
     return array
 
 
+def _lens(entry: Any, where: str) -> Lens:
+    """``{width, height, fx, fy, cx, cy, distortion}`` (what :mod:`.file` writes) -> a lens."""
+    if not isinstance(entry, Mapping):
+        raise ExtrinsicsError(f"{where}: expected width, height, fx, fy, cx, cy and distortion")
+    size = _numbers([entry.get("width"), entry.get("height")], (2,), f"{where}.width/height")
+    if np.any(size < 1) or np.any(size != np.round(size)):
+        raise ExtrinsicsError(f"{where}.width/height: expected whole numbers of pixels")
+    fx, fy, cx, cy = (float(_numbers(entry.get(key), (), f"{where}.{key}")) for key in ("fx", "fy", "cx", "cy"))
+    if fx <= 0.0 or fy <= 0.0:
+        raise ExtrinsicsError(f"{where}: focal lengths must be positive")
+    distortion = _numbers(entry.get("distortion"), (5,), f"{where}.distortion")
+    return Lens(int(size[0]), int(size[1]), fx, fy, cx, cy, tuple(float(d) for d in distortion))
+
+
+def _stereo_rig(section: Any) -> StereoRig | None:
+    """A calibrate file's ``stereo_camera`` section (both lenses and OpenCV's right-from-left ``R, T``), or None
+    when the file has none."""
+    if section is None:
+        return None
+    where = "stereo_camera"
+    if not isinstance(section, Mapping):
+        raise ExtrinsicsError(f"{where}: expected left, right and right_from_left")
+    left, right = _lens(section.get("left"), f"{where}.left"), _lens(section.get("right"), f"{where}.right")
+    if (left.width, left.height) != (right.width, right.height):
+        raise ExtrinsicsError(f"{where}: the lenses were calibrated at different image sizes")
+    pose = section.get("right_from_left")
+    if not isinstance(pose, Mapping) or "R" not in pose or "T" not in pose:
+        raise ExtrinsicsError(f"{where}.right_from_left: expected R and T")
+    right_from_left = _transform({"R": pose["R"], "t": pose["T"]}, f"{where}.right_from_left")
+    if np.linalg.norm(right_from_left.translation) < 1e-3:
+        raise ExtrinsicsError(f"{where}.right_from_left.T: no baseline")
+    return StereoRig(left, right, right_from_left)
+
+
 def _check_links(links: Mapping[str, str], machine: Machine | None) -> None:
     if machine is None:
         return
@@ -173,7 +213,8 @@ def _calibrate_document(doc: Mapping[str, Any], machine: Machine | None, source:
     offset = vehicle.get("boom_angle_offset_deg", (doc.get("lidar_lidar") or {}).get("boom_angle_offset_deg"))
     offset_deg = float(_numbers(offset, (), "sensors_to_vehicle.boom_angle_offset_deg"))
     _check_links(links, machine)
-    return Extrinsics(links, mounts, math.radians(offset_deg), source)
+    stereo = _stereo_rig(doc.get("stereo_camera"))
+    return Extrinsics(links, mounts, math.radians(offset_deg), source, stereo=stereo)
 
 
 def _simple_document(doc: Mapping[str, Any], machine: Machine | None, source: str) -> Extrinsics:

@@ -50,3 +50,9 @@ class MpcPlugin(Plugin, abc.ABC):
     @abc.abstractmethod
     def reset(self) -> None:
         """Forget the previous solution (warm start, linearisation) before a new reference."""
+
+    def bound_solve_time(self, realtime: bool) -> None:
+        """Bound each :meth:`step`'s solve by a wall-time budget when ``realtime`` (the backend's clock is the wall
+        clock: a solve that outlasts the tick leaves the valves on a stale command), and by iterations alone when not
+        (a simulator waits for the tick, and its results must not depend on the host's speed). The executive calls it
+        before each reference; a plugin whose solve has no budget to set keeps this default, which does nothing."""

@@ -62,6 +62,11 @@ class OsqpMpcConfig(MpcConfig):
     eps_rel: float = Field(1e-4, gt=0.0)
     max_iter: int = Field(1000, ge=1, description="caps a cold start far from the reference at ~0.1 s; an "
                                                   "unfinished iterate is used when its command keeps the limits")
+    realtime_budget_s: float = Field(
+        0.04, gt=0.0, le=1.0, description="on a real-time backend (a real machine over CAN), a solve stops after this "
+                                          "wall time [s] and its iterate is used when its command keeps the limits, so a "
+                                          "tick never outlasts the 0.1 s the valve commands stay fresh; in simulation "
+                                          "only max_iter bounds a solve, so results do not depend on the host's speed")
     check_termination: int = Field(2, ge=1, description="iterations between termination checks")
     rho: float = Field(0.1, gt=0.0)
     adaptive_rho_interval: int = Field(25, ge=0)

@@ -35,6 +35,8 @@ osqp = lazy_module("osqp")  # imported on first use: a mission check never loads
 
 #: relative excess over a limit (flow, power, velocity) tolerated in the command of an early-stopped solve
 ACCEPT_LIMIT_EXCESS = 5e-3
+#: OSQP's default ``time_limit`` [s], which it takes for "no limit" (it refuses 0)
+NO_TIME_LIMIT = 1e10
 
 
 class OsqpMpc(CheckedTickMpc):
@@ -58,6 +60,8 @@ class OsqpMpc(CheckedTickMpc):
         #: the problem of the last tick (for inspection and the reference formulation in tests)
         self.last_problem: TrackingProblem | None = None
         self._nominal = self.assembler.values(self._nominal_problem())
+        #: OSQP's wall-time limit per solve [s]: its own "none" until a real-time backend asks for a budget
+        self._time_limit = NO_TIME_LIMIT
         self._new_solver()
 
     def _new_solver(self) -> None:
@@ -73,7 +77,8 @@ class OsqpMpc(CheckedTickMpc):
                            values.l, values.u, verbose=False, warm_starting=True, polishing=cfg.polishing,
                            check_dualgap=False, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel, max_iter=cfg.max_iter,
                            check_termination=cfg.check_termination, rho=cfg.rho,
-                           adaptive_rho_interval=cfg.adaptive_rho_interval, scaling=cfg.scaling)
+                           adaptive_rho_interval=cfg.adaptive_rho_interval, scaling=cfg.scaling,
+                           time_limit=self._time_limit)
         self._Px, self._Ax = values.Px, values.Ax
 
     def _nominal_problem(self) -> TrackingProblem:
@@ -83,6 +88,15 @@ class OsqpMpc(CheckedTickMpc):
         return self.builder.build(self.builder.time_grid(0.0), q, np.full((4, 2), 100e5), still, 0.0)
 
     # ------------------------------------------------------------------ family API
+
+    def bound_solve_time(self, realtime: bool) -> None:
+        """OSQP's ``time_limit`` set to the config's ``realtime_budget_s`` on a real-time backend, none otherwise. An
+        iterate stopped by it is judged like one stopped by ``max_iter`` (:meth:`_interpret`)."""
+        cfg: OsqpMpcConfig = self.config  # type: ignore[assignment]
+        limit = cfg.realtime_budget_s if realtime else NO_TIME_LIMIT
+        if limit != self._time_limit:
+            self._time_limit = limit
+            self._solver.update_settings(time_limit=limit)
 
     def reset(self) -> None:
         super().reset()
@@ -180,7 +194,8 @@ class OsqpMpc(CheckedTickMpc):
         if status != status_of.OSQP_SOLVED:
             excess = self._command_excess(problem, command)
             if excess > 0.0:
-                code = MpcError.MAX_ITERATIONS if status == status_of.OSQP_MAX_ITER_REACHED else MpcError.SOLVER_FAILED
+                code = MpcError.MAX_ITERATIONS if status in (status_of.OSQP_MAX_ITER_REACHED,
+                                                              status_of.OSQP_TIME_LIMIT_REACHED) else MpcError.SOLVER_FAILED
                 return self._fail(stop_args, start, code,
                                   f"{info.status} after {info.iter} iterations with a command that breaks the "
                                   f"limits (excess {excess:.3g}); the next tick continues from it",

@@ -28,7 +28,8 @@ class MpcError(enum.IntEnum):
     INVALID_STATE = 601  #: measured configuration or pressures missing, wrong shape or not finite
     INVALID_REFERENCE = 602  #: reference trajectory or its time not usable (NaN, empty)
     INFEASIBLE = 603  #: the solver proved the QP infeasible (should not happen: constraints are relaxed)
-    MAX_ITERATIONS = 604  #: the solver ran out of iterations with a solution that breaks the limits
+    MAX_ITERATIONS = 604  #: the solver ran out of iterations or of its real-time budget with a solution that
+    #: breaks the limits
     SOLVER_FAILED = 605  #: the solver reported a numerical failure or a non-finite solution
 
 

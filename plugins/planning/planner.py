@@ -56,7 +56,7 @@ from .swept_volume import apply_cut
 from .time_allocation import PumpLimits, acceleration_limits, allocate, with_ramps
 from .tip_grading import UNREACHABLE_REST, plan_tip_grading
 from .waypoints import dump_poses, empties, hover_pose, lift_pose, transit_pose
-from .zone_swing import choose_swing, swing_blocker
+from .zone_swing import choose_swing, path_blocker, swing_blocker
 
 FloatArray = NDArray[np.float64]
 
@@ -317,6 +317,15 @@ class ExcavationPlanner(PlanningPlugin):
                              paths=plan.paths, timings_ms=timings, plane=plane)
         paths, landing = plan
         knots = [paths[0].q, profile.q, paths[1].q, paths[2].q, paths[3].q]
+        keep_out = dump_site.keep_out if isinstance(dump_site, DumpArea) else ()
+        for i, (name, q) in enumerate(zip(PHASES, knots)):  # every shape on the way, not only the swing's ends
+            blocked = path_blocker(self.machine, keep_out, base, q)
+            if blocked is not None:
+                return CyclePlan(Outcome.NO_COLLISION_FREE_PATH, f"phase {i + 1} ({name}): the planned path passes "
+                                                                 f"the arm over exclusion zone '{blocked[0]}' (at knot "
+                                                                 f"{blocked[1] + 1} of {len(q)})", kind=profile.kind,
+                                 selection=selection, profile=profile, paths=tuple(paths), timings_ms=timings,
+                                 plane=plane)
         phases = tuple(self.allocate(q, i, f"phase {i + 1}: {name}") for i, (name, q) in enumerate(zip(PHASES, knots)))
         timings["total_ms"] = (time.perf_counter() - t0) * 1e3
         note = "" if profile.in_band else f" (volume {profile.volume:.2f} m^3 outside the band of the aim)"

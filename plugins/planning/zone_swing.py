@@ -8,8 +8,10 @@ stands still) at every ``SWING_STEP`` of swing, in the arm shapes of both ends, 
 stopping distance (:mod:`earthcut.model.stopping`) from every zone; :func:`choose_swing` takes
 the direct way if it is clear, else the other, else None.
 
-Only the swing is checked, not the A*'s intermediate arm shapes (between the two ends' on a
-swing, in practice); ``WithinWorkspace?`` still checks every tick.
+Once a cycle's phases are planned, :func:`path_blocker` checks every configuration the A* and
+the cut pass through (densified to ``SWING_STEP`` of swing between knots), in its own arm shape
+and with its own stopping distance: an A* leg that lifts the arm past what either end's shape
+reaches over a zone is refused with the zone's name. ``WithinWorkspace?`` still checks every tick.
 """
 
 from __future__ import annotations
@@ -51,6 +53,26 @@ def swing_blocker(machine: Machine, zones: Sequence[ExclusionZone], base: BasePo
     return found[0].zone if found else None
 
 
+def path_blocker(machine: Machine, zones: Sequence[ExclusionZone], base: BasePose, q: ArrayLike,
+                 time: float = STOPPING_TIME) -> tuple[str, int] | None:
+    """The first exclusion zone the path ``q`` (K, 4) passes the house or the arm over, and the knot of ``q`` where
+    it comes nearest (or the last before), each configuration in its own arm shape and kept its stopping distance;
+    None when clear.
+    Knots more than ``SWING_STEP`` of swing apart are joined by configurations linearly in between."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if not zones or not len(q):
+        return None
+    counts = np.maximum(np.ceil(np.abs(np.diff(q[:, 0])) / SWING_STEP).astype(int), 1)  # pieces per gap
+    knot = np.repeat(np.arange(len(q) - 1), counts)  # the knot each configuration starts from
+    within = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / np.repeat(counts, counts)
+    dense = np.vstack([q[knot] + within[:, None] * (q[knot + 1] - q[knot]), q[-1:]])
+    knot_of = np.append(knot, len(q) - 1)
+    boxes = machine.body_boxes(dense, base, links=SWUNG_LINKS)
+    margins = stopping_margins(machine, dense, base, time, boxes)
+    found = intrusions(SiteZones(exclusions=tuple(zones)), boxes, margins, step=PLAN_STEP)
+    return (found[0].zone, int(knot_of[found[0].index])) if found else None
+
+
 def choose_swing(machine: Machine, zones: Sequence[ExclusionZone], base: BasePose, start: ArrayLike,
                  goal: ArrayLike) -> tuple[float | None, str | None]:
     """The goal's swing angle to plan to (the direct one, else a turn on the other way) and None; or None and the
@@ -67,4 +89,4 @@ def choose_swing(machine: Machine, zones: Sequence[ExclusionZone], base: BasePos
     return None, blocker
 
 
-__all__ = ["choose_swing", "swing_blocker"]
+__all__ = ["choose_swing", "path_blocker", "swing_blocker"]
