@@ -424,7 +424,8 @@ def _run_on(mission: LoadedMission, built: BuiltTree, backend_selection: Selecti
         "mission": mission.name, "mission_file": str(mission.path), "backend": backend_label, "seed": seed,
         "tick_rate_hz": settings.tick_rate_hz, "started_at": report.started_at,
         "resumed": str(identity.resumed)}) if run_log else None
-    checkpointer = Checkpointer(out, built.root, backend, context, instances, {"truth": truth}, identity)
+    checkpointer = Checkpointer(out, built.root, backend, context, instances, {"truth": truth}, identity,
+                                background=backend.realtime)
 
     def before_first_tick() -> None:
         _seed(mission, emulated)
