@@ -3,7 +3,8 @@ per-tick zone check of ``WithinWorkspace?`` (the body boxes at one pose, their s
 their clearance to an exclusion zone, an overhead line and a buried service), beside the body boxes
 alone as its reference; and ``AreaClear?``'s intrusion check of one tick's scans (``model.intrusion_check_ms``: two
 LiDARs' revolutions, 70k points of ground, the machine and a person, classified and clustered with the persistence
-grid), beside the body-box test of the same points (``model.body_box_rejection_70k_ms``) as its reference."""
+grid), beside the body-box test of the same points (``model.body_box_rejection_70k_ms``) as its reference; and the
+reach table's rows the mission checks fill (``model.reach_rows_30_ms``) and the workspace figures."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.intrusion import IntrusionWatch
 from earthcut.model.stopping import stopping_margins
+from earthcut.model.workspace import WorkspaceSampler
 from earthcut.model.zones import BuriedService, ExclusionZone, OverheadLine, SiteZones, intrusions
 
 
@@ -53,6 +55,11 @@ def run(quick: bool = False) -> dict[str, float]:
     zone_med, zone_p99, _ = timed(zone_check, ticks)
     box_med, _, _ = timed(lambda: machine.body_boxes(pose), ticks)
     intrusion_med, intrusion_p99, scan_reject_med = intrusion_check(machine, rng, ticks)
+    # the reach table's rows as the mission checks fill them (30 heights 0.1 m apart) and the spec-sheet figures,
+    # each on a fresh sampler (the machine's: 200 x 200 boom and stick angles; the figures' 400 x 400)
+    heights = np.arange(30) * 0.1 - 1.0
+    reach_med, reach_p99, _ = timed(lambda: WorkspaceSampler(kin, 200).reach_at_height(heights), repeats)
+    figures_med, _, _ = timed(lambda: WorkspaceSampler(kin).figures(), max(repeats // 3, 2))
     return {
         "model.fk_jacobian_100k_ms": fk_jac_med,
         "model.fk_jacobian_100k_p99_ms": fk_jac_p99,
@@ -68,6 +75,9 @@ def run(quick: bool = False) -> dict[str, float]:
         "model.intrusion_check_ms": intrusion_med,
         "model.intrusion_check_p99_ms": intrusion_p99,
         "model.body_box_rejection_70k_ms": scan_reject_med,
+        "model.reach_rows_30_ms": reach_med,
+        "model.reach_rows_30_p99_ms": reach_p99,
+        "model.workspace_figures_ms": figures_med,
     }
 
 

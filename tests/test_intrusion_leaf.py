@@ -65,17 +65,22 @@ def scene(rng, person: bool) -> list[LidarScan]:
     return [LidarScan("cabin_lidar", 0.0, points, Transform(np.eye(3), np.zeros(3)), np.zeros(4))]
 
 
-def test_a_person_holds_the_task_until_clear_and_confirmed(machine):
+def watching(machine, config: AreaClear.Config) -> tuple[Posed, MissionContext, AreaClear]:
+    """The leaf on a posed fake backend over level mapped ground."""
     backend = fake_backend(machine)
     backend.__class__ = Posed
     backend.sent = []
     context = MissionContext(machine=machine)
     context.bind(backend)
-    leaf = AreaClear(config=AreaClear.Config(clear_s=3.0), context=context)
+    py_trees.blackboard.Blackboard.set(keys.ELEVATION_MAP, HeightMap(GRID, np.zeros(GRID.shape)))
+    return backend, context, AreaClear(config=config, context=context)
+
+
+def test_a_person_holds_the_task_until_clear_and_confirmed(machine):
+    backend, context, leaf = watching(machine, AreaClear.Config(clear_s=3.0))
     task = Counting()
     guard = ConditionGuard("SafetyGuard", task, [leaf])
     bb = py_trees.blackboard.Blackboard
-    bb.set(keys.ELEVATION_MAP, HeightMap(GRID, np.zeros(GRID.shape)))
     rng = np.random.default_rng(0)
 
     def tick(person: bool, confirmations: int = 0) -> None:
@@ -117,14 +122,8 @@ def test_a_person_holds_the_task_until_clear_and_confirmed(machine):
 
 
 def test_without_confirmation_required_it_resumes_after_the_clear_time(machine):
-    backend = fake_backend(machine)
-    backend.__class__ = Posed
-    backend.sent = []
-    context = MissionContext(machine=machine)
-    context.bind(backend)
-    leaf = AreaClear(config=AreaClear.Config(clear_s=1.0, confirm=False), context=context)
+    backend, _, leaf = watching(machine, AreaClear.Config(clear_s=1.0, confirm=False))
     bb = py_trees.blackboard.Blackboard
-    bb.set(keys.ELEVATION_MAP, HeightMap(GRID, np.zeros(GRID.shape)))
     rng = np.random.default_rng(1)
     statuses = []
     for k in range(20):
