@@ -30,7 +30,8 @@ pytestmark = [pytest.mark.slow(wall_s=150)]
 def test_a_person_mid_cycle_holds_the_machine_until_clear_and_confirmed(tmp_path, monkeypatch):
     text = MISSION.read_text().replace("$schema=../../../docs", f"$schema={MISSION.parents[3] / 'docs'}")
     text = text.replace("backend: {kind: sim}", f"backend: {{kind: sim, obstacles: [{PERSON}]}}")
-    text = text.replace("max_dig_cycles: 8", "max_dig_cycles: 8\n  operator_station: {heartbeat: false}")
+    text = text.replace("max_dig_cycles: 8", "max_dig_cycles: 8\n  operator_station: {heartbeat: false}\n"
+                                             "  area_watch: true")
     path = tmp_path / "level_patch_person.yaml"
     path.write_text(text)
     out = tmp_path / "run"

@@ -13,7 +13,7 @@ one, so ``earthcut tree --format yaml`` shows an author exactly what to start fr
     ├── UpdateLandscape                      -- mapping, every tick
     └── Task (Sequence, memory)
         ├── Preflight: BackendHealthy?, CalibrationLoaded?, TargetReachable?, MapCoversRoi
-        ├── SafetyGuard (EternalGuard: EstopClear?, SensorsFresh?, WithinWorkspace?, AreaClear?)
+        ├── SafetyGuard (EternalGuard: EstopClear?, SensorsFresh?, WithinWorkspace?[, AreaClear? with area_watch])
         │   └── BaseLocations (Sequence, memory)
         │       ├── ForEachBaseLocation (ForEach /mission/base_locations)
         │       │   └── AtBaseLocation (Sequence, memory)
