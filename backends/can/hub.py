@@ -42,11 +42,15 @@ class _Client(socketserver.BaseRequestHandler):
         self.write(frame)
 
     def release(self) -> None:
-        """Send the frames kept back, and the rest as they come."""
+        """Send the frames kept back, and the rest as they come (on the join timer's thread: a client that has left
+        meanwhile gets nothing, and its handler ends on its own)."""
         with self.lock:
             held, self.held = self.held or [], None
             if held:
-                self.request.sendall("".join(held).encode("ascii"))
+                try:
+                    self.request.sendall("".join(held).encode("ascii"))
+                except OSError:
+                    pass
 
     def handle(self) -> None:
         self.write("< hi >")
