@@ -303,6 +303,7 @@ class IntrusionWatch:
     _counts: NDArray[np.int32] | None = field(init=False, default=None)
     last_envelope: Envelope | None = field(init=False, default=None)
     candidates: int = field(init=False, default=0)  #: unexplained points in the last update
+    _last: list[Cluster] = field(init=False, default_factory=list)  # the clusters of the last scanned update
 
     def __post_init__(self) -> None:
         self.reference = GroundReference(self.settings)
@@ -327,7 +328,7 @@ class IntrusionWatch:
         envelope = watch_envelope(self.machine, q, base, s, rates, travel_to, boxes, frames)
         self.last_envelope = envelope
         if not scanned:
-            return self._clusters_now([], boxes)
+            return self._clusters_now(boxes)
         if self.reference.heights is None:
             return []
         points = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -384,7 +385,6 @@ class IntrusionWatch:
             return []
         found = []
         best = ndimage.maximum(self._counts, labels, keep_labels)
-        point_label = labels.ravel()[grid.flat_index(points[:, :2], outside=0)[0]]
         for label, seen in zip(keep_labels, np.atleast_1d(best)):  # a handful of clusters, not points
             if seen < s.persist:
                 continue
@@ -399,11 +399,10 @@ class IntrusionWatch:
         self._last = found
         return found
 
-    def _clusters_now(self, _points, boxes: BoxSet) -> list[Cluster]:
+    def _clusters_now(self, boxes: BoxSet) -> list[Cluster]:
         """No new scans this tick: the clusters of the last update (their distances at the pose now)."""
-        last = getattr(self, "_last", [])
         out = []
-        for c in last:
+        for c in self._last:
             d = float(box_plan_distances(c.nearest[None], boxes)[0])
             out.append(Cluster(c.centre, c.nearest, d, c.points, c.height, c.extent, c.scans))
         return out

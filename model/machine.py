@@ -52,18 +52,16 @@ class Machine:
 
     # ---------------------------------------------------------------- convenience
 
-    def calibration_path(self, base_dir: str | Path | None = None) -> Path | None:
-        """The machine file's ``calibration`` file, relative to the machine file (``base_dir`` for a machine given
-        inline, whose ``source`` is not its own file); None when it names none."""
+    def calibration_path(self) -> Path | None:
+        """The machine file's ``calibration`` file, relative to the file the machine came from (a machine written
+        inline in a mission: the mission; one built in code: the working directory); None when it names none."""
         name = self.spec.calibration
         if name is None:
             return None
         path = Path(name)
         if path.is_absolute():
             return path
-        if base_dir is None:
-            base_dir = Path(self.source).parent if self.source != "<inline>" else Path.cwd()
-        return Path(base_dir) / path
+        return (Path(self.source).parent if self.source != "<inline>" else Path.cwd()) / path
 
     @property
     def bucket_capacity(self) -> float:
