@@ -54,7 +54,7 @@ from .background import BackgroundJob, JobState
 from .errors import TaskError
 from .leaf import Leaf, LeafConfig, Port
 from .plugin_gate import PluginFault
-from .reference_tracking import EndTolerance, ReferenceTracker, neutral
+from .reference_tracking import ZONES_PORT, EndTolerance, ReferenceTracker, neutral
 from .sensor_poses import EXTRINSICS_PORT, posed_pair
 from .state import current_share, estimated_state
 
@@ -87,6 +87,7 @@ class Inspect(Leaf):
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
         "scans": Port(keys.LIDAR_SCANS, "LiDAR scans of this tick (recorded for LiDAR-based inspection)"),
         "extrinsics": EXTRINSICS_PORT,
+        "zones": ZONES_PORT,
     }
     OUTPUT_PORTS = {
         "result": Port(keys.INSPECTION_RESULT, "error statistics of the reconstruction"),

@@ -43,7 +43,7 @@ from . import keys
 from .errors import TaskError
 from .hard_ground import StallWatch, repeated
 from .leaf import Leaf, LeafConfig, Port
-from .reference_tracking import EndTolerance, ReferenceTracker, neutral
+from .reference_tracking import ZONES_PORT, EndTolerance, ReferenceTracker, neutral
 from .state import estimated_state
 from .telemetry import PhaseRecord
 
@@ -56,6 +56,7 @@ class TrackPhase(Leaf):
     INPUT_PORTS = {
         "plan": Port(keys.CYCLE_PLAN, "the cycle plan (PlanCycle's)"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
+        "zones": ZONES_PORT,
     }
     OUTPUT_PORTS = {"command": Port(keys.MACHINE_COMMAND, "velocities commanded this tick")}
 

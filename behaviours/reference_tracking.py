@@ -8,7 +8,9 @@ the state is within tolerance of its end. :class:`ReferenceTracker` is that loop
 for a leaf to call from its ``update``. The MPC is called through the leaves' plugin gate
 (:func:`~earthcut.behaviours.plugin_gate.guarded`): an MPC that raises, or answers with a
 non-finite or misshapen command, gets the machine commanded neutral and the step a
-FAILURE naming it (``PLUGIN_RAISED`` / ``PLUGIN_GARBAGE``), like a safe stop.
+FAILURE naming it (``PLUGIN_RAISED`` / ``PLUGIN_GARBAGE``), like a safe stop. On its first step the
+tracker tells the MPC the site's zones (the leaf's ``zones`` port) and the machine's base pose
+(``keep_out``), so the plan keeps out of them as the planner's path does.
 """
 
 from __future__ import annotations
@@ -24,9 +26,14 @@ from earthcut.model.messages import ActuatorCommand, MachineState
 from earthcut.model.trajectory import Trajectory
 from earthcut.plugins.mpc.base import MpcPlugin
 
+from . import keys
 from .errors import TaskError
-from .leaf import Leaf
+from .leaf import Leaf, Port
 from .plugin_gate import PluginFault
+
+#: the port a tracking leaf declares for the site's zones, which the tracker passes to the MPC (``keep_out``)
+ZONES_PORT = Port(keys.ZONES, "the site's zones: the MPC's plan keeps each part its stopping distance from them",
+                  required=False)
 
 
 def neutral(leaf: Leaf) -> None:
@@ -79,12 +86,29 @@ class ReferenceTracker:
                 leaf.guarded("mpc", "bound_solve_time", self.mpc)(leaf.context.require_backend().realtime)
         except PluginFault as fault:
             self.fault = fault
+        self._zones_told = False
+
+    def _tell_zones(self, state: MachineState) -> None:
+        """The site's zones (the leaf's ``zones`` port, if it has one) and where the machine stands, to the MPC."""
+        self._zones_told = True
+        if "zones" not in self.leaf.all_ports() or not hasattr(self.mpc, "keep_out"):
+            return
+        try:
+            zones = self.leaf.read("zones")
+        except KeyError:
+            zones = None
+        try:
+            self.leaf.guarded("mpc", "keep_out", self.mpc)(zones, state.base)
+        except PluginFault as fault:
+            self.fault = fault
 
     def step(self, state: MachineState) -> TrackStep:
         """Send this tick's command; SUCCESS at the end, FAILURE (valves neutral) on a timeout, a safe stop or
         an MPC that raised or answered with garbage."""
         now = state.time - (self.leaf.context.held_s - self._held)  # held time (AreaClear?) left out
         t_ref = now - self.start
+        if not self._zones_told:
+            self._tell_zones(state)
         if self.fault is not None:
             return self._faulted(self.fault)
         if now > self.deadline + 1e-9:

@@ -41,7 +41,7 @@ from earthcut.plugins.planning.time_allocation import acceleration_limits, alloc
 from . import keys
 from .leaf import Leaf, LeafConfig, Port
 from .plugin_gate import PluginFault
-from .reference_tracking import EndTolerance, ReferenceTracker, neutral
+from .reference_tracking import ZONES_PORT, EndTolerance, ReferenceTracker, neutral
 from .state import estimated_state
 
 #: swing step at which the survey's arc is checked for clearance [rad]
@@ -58,6 +58,7 @@ class MapCoversRoi(Leaf):
         "shares": Port(keys.WORK_SHARES, "each base location's share of the ROI (optional)"),
         "elevation": Port(keys.ELEVATION_MAP, "current elevation estimate (clearance of the survey's arc)"),
         "estimate": Port(keys.MACHINE_ESTIMATE, "filtered machine state"),
+        "zones": ZONES_PORT,
     }
     OUTPUT_PORTS = {"command": Port(keys.MACHINE_COMMAND, "velocities commanded this tick")}
 

@@ -23,6 +23,12 @@ The reference formulation, the ``cvxpy`` plugin (the same problem set up anew in
 tick and solved by Clarabel), runs the first ``CVXPY_TICKS`` ticks of the same closed loop:
 ``mpc.cvxpy_step_median_ms``, and ``mpc.osqp_speedup``, its median tick time over the
 ``osqp`` plugin's on those same ticks in the same run.
+
+The site's zones (the MPC's zone rows): ``swing_across`` over ``pit_below_bucket`` 3.3 m down, its
+reference 1.2 m inside the pit's stopping margin, run by ``osqp`` told the zone and not:
+``mpc.zones.<kept|plain>_step_median_ms`` / ``_step_p99_ms`` and ``_workspace_shortfall_m``, the least
+distance beyond the stopping margin any body box keeps from the pit after the first 0.5 s (what
+``WithinWorkspace?`` tests each tick; negative: it would stop the machine).
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ from earthcut.backends.sim.backend import SimBackend
 from earthcut.model import load_machine
 from earthcut.model.joint_filter import JointFilter
 from earthcut.model.machine import Machine
+from earthcut.model.stopping import STOPPING_TIME, stopping_margins
+from earthcut.model.zones import SiteZones, clearances
 from earthcut.model.trajectory import Trajectory
 from earthcut.plugins.mpc import scenarios
 from earthcut.model.units import BAR
@@ -158,4 +166,29 @@ def run(quick: bool = False) -> dict[str, float]:
     figures["mpc.osqp_speedup"] = figures["mpc.cvxpy_step_median_ms"] / float(np.median(osqp_same.step_ms))
     figures["mpc.sim_swing_overshoot_deg"] = sim_swing_overshoot(machine)
     figures["mpc.integrator.sim_swing_overshoot_deg"] = sim_swing_overshoot(machine, actuator_dynamics=False)
+    figures.update(zone_figures(machine))
+    return figures
+
+
+def workspace_shortfall(machine: Machine, zones: SiteZones, q: np.ndarray) -> float:
+    """The least (lattice distance - stopping margin) of any body box to any zone over configurations (n, 4)."""
+    boxes = machine.body_boxes(q)
+    margins = stopping_margins(machine, q, None, STOPPING_TIME, boxes)
+    return float(min((distance - margin).min() for _, _, distance, margin in clearances(zones, boxes, margins)))
+
+
+def zone_figures(machine: Machine) -> dict[str, float]:
+    """``swing_across`` over the pit with and without the zone rows (module docstring)."""
+    reference, zones, load = scenarios.swing_across(machine), scenarios.pit_below_bucket(machine, 3.3), \
+        scenarios.light_load()
+    steps = int(reference.duration / 0.1)
+    kept_mpc = OsqpMpc(machine)
+    kept_mpc.keep_out(zones, None)
+    figures = {}
+    for name, controller in (("kept", kept_mpc), ("plain", OsqpMpc(machine))):
+        log = closed_loop(controller, reference, load, steps)
+        figures[f"mpc.zones.{name}_step_median_ms"] = float(np.median(log.step_ms))
+        figures[f"mpc.zones.{name}_step_p99_ms"] = float(np.percentile(log.step_ms, 99))
+        figures[f"mpc.zones.{name}_workspace_shortfall_m"] = workspace_shortfall(machine, zones,
+                                                                                log.sub_q[log.sub_times >= 0.5])
     return figures

@@ -24,8 +24,6 @@ from typing import Any
 
 from earthcut.model.cli_types import finite, whole
 from .calibrate_cli import add_calibrate_parser
-from .operator_cli import add_operator_parsers
-from .operator_cli import cmd_operator as _cmd_operator, cmd_pause as _cmd_pause, cmd_resume_run as _cmd_resume_run, cmd_stop as _cmd_stop  # noqa: E501,F401 - main() finds them by name
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_NOT_RUNNABLE, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
@@ -163,6 +161,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="print one JSON object {initial_cost, final_cost, iterations, time_s}")
 
     add_calibrate_parser(sub)
+    # here, not at the top: the operator station's module imports numpy, which reads OPENBLAS_NUM_THREADS once,
+    # when imported; main() sets it first (one BLAS thread: no thread start-up for a command that only checks)
+    from .operator_cli import add_operator_parsers  # noqa: PLC0415
+
     add_operator_parsers(sub)
 
     p = sub.add_parser("urdf", help="print the URDF of a machine file")
@@ -218,6 +220,33 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import run_calibrate  # noqa: PLC0415 - the renderer and OpenCV only for this command
 
     return run_calibrate(args)
+
+
+# ----------------------------------------------------------------------------- stop, pause, resume-run, operator
+
+
+def _cmd_stop(args: argparse.Namespace) -> int:
+    from .operator_cli import cmd_stop  # noqa: PLC0415 - see _parser: numpy after OPENBLAS_NUM_THREADS
+
+    return cmd_stop(args)
+
+
+def _cmd_pause(args: argparse.Namespace) -> int:
+    from .operator_cli import cmd_pause  # noqa: PLC0415
+
+    return cmd_pause(args)
+
+
+def _cmd_resume_run(args: argparse.Namespace) -> int:
+    from .operator_cli import cmd_resume_run  # noqa: PLC0415
+
+    return cmd_resume_run(args)
+
+
+def _cmd_operator(args: argparse.Namespace) -> int:
+    from .operator_cli import cmd_operator  # noqa: PLC0415
+
+    return cmd_operator(args)
 
 
 # ----------------------------------------------------------------------------- validate

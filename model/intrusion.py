@@ -18,16 +18,27 @@ at most twice ``t_stop`` (the sim's swing, 30 deg/s^2: rates up to 60 deg/s at `
 A point of a scan (site frame) **is not explained** (:func:`unexplained`) when it lies in the
 envelope, more than ``above_ground`` above the ground reference (the mapped ground, see below), not
 inside a body box grown by ``body_margin``, not inside the bucket's box grown by ``bucket_margin``
-(its load, the dust the edge raises) and, while the bucket spills or dumps (its opening beyond the
-spill angle, and ``fall_time`` after), not in the column under it (falling soil). Vectorised over
-points, no loop over them.
+(its load), while the edge cuts (it is within ``cut_height`` of the ground reference, and
+``dust_time`` after) not in the **dust cloud** it raises (a ball of ``dust_radius`` round the point
+``dust_lift`` above the middle of the cutting edge) and, while the bucket spills or dumps (its opening
+beyond the spill angle, and ``fall_time`` after), not in the column under it (falling soil).
+Vectorised over points, no loop over them.
+
+The dust cloud is its own volume because the bucket's grown box does not hold it: the edge is at the
+box's end and at one face, and the cloud rises above it. Tip grading close to the cab (the flat
+landscape, 125.5 s) has the bucket's back to the cab and the cloud on the cab's side of the edge and
+above it: its returns lay 1.0-1.3 m from the bucket's box, and a cloud that hangs round the edge as
+long as it cuts (the bucket settling into the cut while held keeps cutting) persists in the same
+columns like a person standing there. The cloud is left out only round the edge while it is at the
+ground: nothing is left out round a bucket in the air.
 
 The points left are binned into ``cell``-sized columns of a site-fixed grid; connected occupied
 cells (8-neighbours, :func:`scipy.ndimage.label`) are **clusters**. A cluster counts when it has
 ``min_points`` points and rises ``min_height`` above the ground, and *persists*: a per-cell count of
 consecutive updates in which it (or a neighbour, so a walking person keeps the count) was occupied
-reaches ``persist`` somewhere in it. Falling dirt and dust are scattered and move: they do not
-persist in the same cells, or hold too few points.
+reaches ``persist`` somewhere in it. Falling dirt and stray dust are scattered and move: they do not
+persist in the same cells, or hold too few points (the cloud round a cutting edge stays where the edge
+is: it is left out, above).
 
 **The ground reference** (:class:`GroundReference`) is the map, but not a map that has absorbed a
 person: the elevation estimate takes a box standing still as new ground within a few updates
@@ -78,6 +89,10 @@ class WatchSettings:
     above_ground: float = 0.5  #: a point this far above the ground reference is not ground [m]
     body_margin: float = 0.3  #: the machine's own boxes grown by this [m]
     bucket_margin: float = 1.0  #: the bucket's box grown by this: its load, the dust at the edge [m]
+    dust_radius: float = 1.5  #: the dust cloud round a cutting edge: a ball this big (the sim's 1.2 m and noise) [m]
+    dust_lift: float = 0.4  #: ... round the point this far above the middle of the edge [m]
+    cut_height: float = 0.25  #: the edge cuts (raises dust) while within this above the ground reference [m]
+    dust_time: float = 1.0  #: the cloud is left out this long after the edge last cut [s]
     fall_margin: float = 0.75  #: the falling-soil column: the bucket's plan outline grown by this [m]
     fall_time: float = 2.0  #: the column is left out this long after the bucket last spilled [s]
     cell: float = 0.5  #: cluster grid cell [m]
@@ -231,11 +246,13 @@ class GroundReference:
 
 
 def unexplained(points: FloatArray, envelope: Envelope, ground: FloatArray | Callable[[FloatArray], FloatArray],
-                boxes: BoxSet, settings: WatchSettings, falling: bool, floor: float = -np.inf) -> NDArray[np.bool_]:
+                boxes: BoxSet, settings: WatchSettings, falling: bool, floor: float = -np.inf,
+                dust: ArrayLike | None = None) -> NDArray[np.bool_]:
     """Which site points (N, 3) the map and the machine do not explain (module doc); ``ground`` their ground
     heights (N,), or a function of plan points (M, 2) giving them (evaluated only where needed); ``floor`` a lower
     bound of the ground in the envelope (a first cut that drops most ground points before the exact test);
-    ``falling``: soil may be falling from the bucket (its column is left out)."""
+    ``falling``: soil may be falling from the bucket (its column is left out); ``dust``: the centre (3,) of the
+    dust cloud of a cutting edge (points within ``dust_radius`` of it are left out), None while it does not cut."""
     z = points[:, 2]
     keep = np.zeros(len(points), dtype=bool)
     idx = np.flatnonzero((z <= envelope.z_top) & (z > floor + settings.above_ground))
@@ -258,6 +275,9 @@ def unexplained(points: FloatArray, envelope: Envelope, ground: FloatArray | Cal
             centre = corners[:, :2].mean(axis=0)
             reach = float(np.hypot(*(corners[:, :2] - centre).T).max()) + settings.fall_margin
             own |= (np.hypot(px - centre[0], py - centre[1]) <= reach) & (pz <= corners[:, 2].max())
+    if dust is not None:  # the cloud a cutting edge raises (module doc)
+        c = np.asarray(dust, dtype=float)
+        own |= (px - c[0]) ** 2 + (py - c[1]) ** 2 + (pz - c[2]) ** 2 <= settings.dust_radius ** 2
     keep[idx[own]] = False
     return keep
 
@@ -299,6 +319,8 @@ class IntrusionWatch:
     settings: WatchSettings = field(default_factory=WatchSettings)
     reference: GroundReference = field(init=False)
     last_spill: float = field(init=False, default=-math.inf)
+    last_cut: float = field(init=False, default=-math.inf)  #: machine time the edge was last at the ground [s]
+    dust: FloatArray | None = field(init=False, default=None)  #: the dust cloud's centre left out now (None: none)
     _grid: GridSpec | None = field(init=False, default=None)
     _counts: NDArray[np.int32] | None = field(init=False, default=None)
     last_envelope: Envelope | None = field(init=False, default=None)
@@ -325,6 +347,7 @@ class IntrusionWatch:
             self.reference.update(estimate, time, bucket, frozen=held)
         if not bool(self.machine.holds_soil(q)):
             self.last_spill = time
+        self.dust = self._dust_cloud(time, q, base)
         envelope = watch_envelope(self.machine, q, base, s, rates, travel_to, boxes, frames)
         self.last_envelope = envelope
         if not scanned:
@@ -333,10 +356,23 @@ class IntrusionWatch:
             return []
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         falling = time - self.last_spill <= s.fall_time
-        mask = unexplained(points, envelope, self.reference.at, boxes, s, falling, self.reference.floor(envelope))
+        mask = unexplained(points, envelope, self.reference.at, boxes, s, falling, self.reference.floor(envelope),
+                           self.dust)
         self.candidates = int(mask.sum())
         kept = points[mask]
         return self._cluster(kept, self.reference.at(kept[:, :2]), envelope, boxes)
+
+    def _dust_cloud(self, time: float, q: FloatArray, base: BasePose) -> FloatArray | None:
+        """The centre of the dust cloud of the cutting edge (module doc), or None when it has not cut for
+        ``dust_time``: the edge cuts while within ``cut_height`` of the ground reference under it."""
+        s = self.settings
+        tip = np.asarray(self.machine.kinematics.tip_position(q, base), dtype=float)
+        ground = float(self.reference.at(tip[None, :2])[0])
+        if np.isfinite(ground) and tip[2] <= ground + s.cut_height:
+            self.last_cut = time
+        if time - self.last_cut > s.dust_time:
+            return None
+        return tip + np.array([0.0, 0.0, s.dust_lift])
 
     # -- the persistence grid: site-fixed cells round the envelope
     def _grid_for(self, envelope: Envelope) -> GridSpec:

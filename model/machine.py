@@ -102,11 +102,22 @@ class Machine:
         """Tip reach against height, tabulated once (see :mod:`earthcut.model.reach`)."""
         return ReachTable(self._sampler, inner=self.reach_annulus()[0])
 
+    @cached_property
+    def _ground_reach(self) -> tuple[float, float]:
+        """Nearest and farthest tip radius at ground level: :attr:`workspace`'s ``min_reach_ground`` and
+        ``max_reach_ground``, worked out alone where the workspace's other figures are not asked for (checking a
+        mission needs these two only; the others take as long again)."""
+        ws = self.__dict__.get("workspace")
+        if ws is not None:
+            return ws.min_reach_ground, ws.max_reach_ground
+        near, far = WorkspaceSampler(self.kinematics).reach_at_height(0.0)  # as Workspace.figures() does
+        return float(near[0]), float(far[0])
+
     def reach_annulus(self) -> tuple[float, float]:
         """Radii between which the tip can work at ground level, outside the crawler's footprint."""
-        ws = self.workspace
+        nearest, farthest = self._ground_reach
         crawler = 0.5 * float(np.hypot(self.spec.undercarriage.length, self.spec.undercarriage.width))
-        return max(ws.min_reach_ground, crawler), ws.max_reach_ground
+        return max(nearest, crawler), farthest
 
     # ---------------------------------------------------------------- geometry at a configuration
 

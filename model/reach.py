@@ -41,7 +41,11 @@ class ReachTable:
         self.filled = np.zeros(len(self.z), dtype=bool)
 
     def _fill(self, rows: NDArray[np.intp]) -> None:
-        todo = np.unique(rows[~self.filled[rows]])
+        # the rows asked for and not yet filled, in order, each once (as np.unique gives them, without its sort
+        # and without importing numpy.ma, which np.unique asks whether the rows are masked)
+        wanted = np.zeros(len(self.z), dtype=bool)
+        wanted[rows] = True
+        todo = np.flatnonzero(wanted & ~self.filled)
         if todo.size:
             near, far = self.sampler.reach_at_height(self.z[todo])
             self.near[todo] = np.maximum(near, self.inner)

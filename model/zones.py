@@ -51,6 +51,18 @@ class ExclusionZone:
         below, above = self.z_low - p[..., 2], p[..., 2] - self.z_high
         return np.hypot(flat, np.maximum(np.maximum(below, above), 0.0))
 
+    def signed_distances(self, points: ArrayLike) -> FloatArray:
+        """:meth:`distances` outside the prism, minus the depth to its nearest face inside (a direction out of it
+        for a constraint's gradient, where the distance is flat at 0)."""
+        p = np.asarray(points, dtype=float)
+        gap = edge_distances(p[..., :2], self.polygon)
+        inside = contains(self.polygon, p[..., :2].reshape(-1, 2)).reshape(p.shape[:-1])
+        below, above = self.z_low - p[..., 2], p[..., 2] - self.z_high
+        vertical = np.maximum(below, above)
+        outside = np.hypot(np.where(inside, 0.0, gap), np.maximum(vertical, 0.0))
+        depth = np.minimum(gap, -vertical)
+        return np.where(inside & (vertical <= 0.0), -depth, outside)
+
 
 @dataclass(frozen=True, eq=False)
 class OverheadLine:
@@ -62,7 +74,11 @@ class OverheadLine:
 
     def distances(self, points: ArrayLike) -> FloatArray:
         """Distance of site points (..., 3) to the clearance tube round the line (0 inside)."""
-        return np.maximum(polyline_distances(points, self.points) - self.clearance, 0.0)
+        return np.maximum(self.signed_distances(points), 0.0)
+
+    def signed_distances(self, points: ArrayLike) -> FloatArray:
+        """Distance to the line less the clearance: negative inside the tube."""
+        return polyline_distances(points, self.points) - self.clearance
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,6 +145,13 @@ class Intrusion:
 def polygon_distances(points: ArrayLike, polygon: ArrayLike) -> FloatArray:
     """Distance of plane points (..., 2) to a polygon (N, 2) [m]: 0 inside or on it, else to its nearest edge."""
     p = np.asarray(points, dtype=float)
+    gap = edge_distances(p, polygon)
+    return np.where(contains(polygon, p.reshape(-1, 2)).reshape(p.shape[:-1]), 0.0, gap)
+
+
+def edge_distances(points: ArrayLike, polygon: ArrayLike) -> FloatArray:
+    """Distance of plane points (..., 2) to a polygon's nearest edge [m], inside or out."""
+    p = np.asarray(points, dtype=float)
     v = np.asarray(polygon, dtype=float)
     flat = p.reshape(-1, 2)
     x, y = flat[:, :1], flat[:, 1:]  # (P, 1): coordinate arithmetic against the edges (N,), no (P, N, 2) arrays
@@ -136,8 +159,7 @@ def polygon_distances(points: ArrayLike, polygon: ArrayLike) -> FloatArray:
     bx, by = np.roll(ax, -1) - ax, np.roll(ay, -1) - ay
     dx, dy = x - ax, y - ay
     t = np.clip((dx * bx + dy * by) / np.maximum(bx * bx + by * by, 1e-12), 0.0, 1.0)
-    gap = np.sqrt(((dx - t * bx) ** 2 + (dy - t * by) ** 2).min(axis=1))
-    return np.where(contains(v, flat), 0.0, gap).reshape(p.shape[:-1])
+    return np.sqrt(((dx - t * bx) ** 2 + (dy - t * by) ** 2).min(axis=1)).reshape(p.shape[:-1])
 
 
 def contains(polygon: ArrayLike, points: ArrayLike) -> NDArray[np.bool_]:
@@ -234,4 +256,4 @@ def intrusions(zones: SiteZones, boxes: BoxSet, margins: ArrayLike, depth_margin
 
 
 __all__ = ["BuriedService", "ExclusionZone", "Intrusion", "OverheadLine", "SiteZones", "box_points", "clearances",
-           "contains", "intrusions", "polygon_distances", "polyline_distances"]
+           "contains", "edge_distances", "intrusions", "polygon_distances", "polyline_distances"]

@@ -280,11 +280,13 @@ class _Checker:
         always) and the ROI (its outline every 0.25 m and a grid inside); located at the terrain's file."""
         spec = self.spec
         ok = True
-        points = np.vstack([self.site_points, self.roi_points])
+        points: np.ndarray | None = None  # made only for a LandXML terrain: tens of thousands of points
         for path, terrain in ((("site", "ground"), spec.site.ground), (("target",), spec.target)):
             surface = landxml_of(terrain)
             if surface is None:
                 continue
+            if points is None:
+                points = np.vstack([self.site_points, self.roi_points])
             z = heights(terrain, points[:, 0], points[:, 1])
             bad = np.flatnonzero(~np.isfinite(z))
             if not bad.size:

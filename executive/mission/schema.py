@@ -304,13 +304,12 @@ class ExecutiveSettings(_Strict):
     operator_station: OperatorStationSettings | None = Field(
         None, description="listen for an operator station's heartbeat, STOP, PAUSE and RESUME (earthcut stop, "
                           "pause, resume-run, operator); leave out for none")
-    area_watch: bool = Field(False, description="the default tree's AreaClear? guard: LiDAR points in the swing "
-                                                "envelope the map does not explain (a person, a vehicle) hold the "
-                                                "machine until the area is clear and an operator confirms "
-                                                "(docs/site-safety.md); off unless set: it can take a part of the "
-                                                "machine its body boxes miss for a person (it did once, on the flat "
-                                                "landscape), and a hold without an operator station lasts to the end "
-                                                "of the run")
+    area_watch: bool = Field(True, description="the default tree's AreaClear? guard: LiDAR points in the swing "
+                                               "envelope the map does not explain (a person, a vehicle) hold the "
+                                               "machine until the area is clear and an operator confirms "
+                                               "(docs/site-safety.md); without an operator station a hold lasts to "
+                                               "the end of the run; false turns it off (a site kept clear of people "
+                                               "by other means)")
 
 
 class Calibration(_Strict):

@@ -23,6 +23,13 @@ from .qp_layout import TRIU_I, TRIU_J, QpLayout
 
 FloatArray = NDArray[np.float64]
 
+#: factors on the zone rows and on their slacks' bound rows: a zone row's dual is the cost of a metre of clearance,
+#: ~1e5 where it holds the arm up against the reference, and a slack's bound row carries up to the 1e6 penalty;
+#: scaled, both come near the other rows' duals, where OSQP's one step size suits them (closed loop, a reference
+#: 1 m into a zone's margin: ~70 iterations a tick against 200-550 unscaled; clear of it: 2-6 either way)
+ZONE_ROW_SCALE = 30.0
+SLACK_ROW_SCALE = 30.0
+
 
 @dataclass
 class QpValues:
@@ -91,6 +98,14 @@ class QpAssembler:
         Ax[S["ramp_um"]] = -1.0 / vmax
         Ax[S["ramp_prev_up"]] = -gain[1:]
         Ax[S["ramp_prev_um"]] = gain[1:]
+        if lay.zones:  # the zone rows: g . dx_k + slack >= lower - g . q0, and the slack >= 0
+            gradient, lower = self._zone_rows(problem)
+            Ax[S["zone_state"]] = ZONE_ROW_SCALE * gradient
+            Ax[S["zone_slack"]] = ZONE_ROW_SCALE
+            Ax[S["slack"]] = SLACK_ROW_SCALE
+            # an active row's slack costs the exact penalty; a row left out leaves its slack free (no cost), so no
+            # dual has to build up on a bound that does not matter
+            q[lay.slack] = np.where(np.isfinite(lower), problem.zone_penalty, 0.0)
         # ------------------------------------------------------------ bounds
         lo = np.zeros(lay.n_con)
         hi = np.zeros(lay.n_con)
@@ -109,6 +124,10 @@ class QpAssembler:
             hi[rows.stroke] = problem.stroke_hi - problem.q0[1:]
             hi[rows.bound_up] = 1.0
             hi[rows.bound_um] = 1.0
+            if lay.zones:
+                lo[rows.zone] = ZONE_ROW_SCALE * lower
+                hi[rows.zone] = np.inf
+                hi[rows.slack] = np.inf
         else:
             hi[rows.flow] = np.inf
             hi[rows.power] = np.inf
@@ -116,4 +135,18 @@ class QpAssembler:
             hi[rows.stroke] = np.inf
             hi[rows.bound_up] = np.inf
             hi[rows.bound_um] = np.inf
+            lo[rows.zone] = -np.inf
+            hi[rows.zone] = hi[rows.slack] = np.inf
         return QpValues(Px.copy(), q, Ax.copy(), lo, hi)
+
+    def _zone_rows(self, problem: TrackingProblem) -> tuple[FloatArray, FloatArray]:
+        """The zone rows' gradients (K, Z, 4) and lower bounds (K, Z) in deviation coordinates; a problem without zone
+        data (the nominal one, an unconstrained build) leaves every row out."""
+        lay = self.layout
+        shape = (lay.knots.size, lay.zones)
+        data = problem.zones
+        if data is None:
+            return np.zeros(shape + (4,)), np.full(shape, -np.inf)
+        if data.lower.shape != shape or not np.array_equal(data.knots, lay.knots):
+            raise ValueError(f"zone rows {data.lower.shape} at other knots than the layout's {shape}")
+        return data.gradient, data.lower - np.einsum("kzj,j->kz", data.gradient, problem.q0)

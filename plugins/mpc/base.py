@@ -15,8 +15,10 @@ import abc
 
 from numpy.typing import ArrayLike
 
+from earthcut.model.frames import BasePose
 from earthcut.model.messages import MachineState
 from earthcut.model.trajectory import Trajectory
+from earthcut.model.zones import SiteZones
 from earthcut.plugins.base import Plugin
 
 from .config import MpcConfig
@@ -56,3 +58,9 @@ class MpcPlugin(Plugin, abc.ABC):
         clock: a solve that outlasts the tick leaves the valves on a stale command), and by iterations alone when not
         (a simulator waits for the tick, and its results must not depend on the host's speed). The executive calls it
         before each reference; a plugin whose solve has no budget to set keeps this default, which does nothing."""
+
+    def keep_out(self, zones: SiteZones | None, base: BasePose | None) -> None:
+        """Keep the plan out of the site's ``zones`` (exclusion zones, overhead lines, buried services) with the machine
+        at ``base``, from the next :meth:`step` on; None or empty: no zones. The executive calls it before each
+        reference. This default takes none: the plugin tracks the planner's reference, which keeps out of them, and
+        ``WithinWorkspace?`` stops the machine at a zone's margin (``ilqr_al`` keeps this default)."""

@@ -43,6 +43,15 @@ class MpcConfig(PluginConfig):
                                                                    "which a cylinder that starts outside its "
                                                                    "stroke is required to move back in")
 
+    zone_stride: int = Field(5, ge=1, description="the site's zones are kept at every this many steps of the "
+                                                  "horizon (and its last)")
+    zone_buffer: float = Field(0.1, ge=0.0, description="distance [m] kept beyond each part's stopping margin from a "
+                                                        "zone, which WithinWorkspace? keeps")
+    zone_activation: float = Field(0.5, gt=0.0, description="a zone's row enters the problem where the parts' "
+                                                            "clearance to it along the prediction is below this [m]")
+    zone_penalty: float = Field(1.0e6, gt=0.0, description="cost per metre of a zone row's slack (an exact "
+                                                           "penalty: the row holds whenever it can)")
+
     @model_validator(mode="after")
     def _horizon_holds_steps(self) -> "MpcConfig":
         if self.horizon < self.dt:

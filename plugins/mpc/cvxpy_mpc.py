@@ -3,8 +3,8 @@
 The same problem as ``osqp`` solves each tick — the :class:`~.problem.ProblemBuilder`'s
 model (valve lag, swing acceleration), cost (tip or configuration space, linearised along
 the prediction from the previous plan) and limits (flow, power at the measured pressures,
-strokes with their recovery paths, velocities, ramps) — written as readable cvxpy
-expressions with named constraints instead of :mod:`.qp_layout`'s fixed sparsity pattern,
+strokes with their recovery paths, velocities, ramps; the site's zones as soft rows,
+:mod:`.zone_rows`) — written as readable cvxpy expressions with named constraints instead of :mod:`.qp_layout`'s fixed sparsity pattern,
 :mod:`.assembly`'s slot maps and row scaling. It is where a researcher changes the
 problem first (a new limit, another cost term) and checks the effect in closed loop,
 before carrying the change into the fast build; and it is the tests' reference for that
@@ -82,6 +82,16 @@ def formulate(p: TrackingProblem) -> Formulation:
             "stroke_lo": q[1:, 1:] >= p.stroke_lo,
             "stroke_hi": q[1:, 1:] <= p.stroke_hi,
         })
+    slack_cost = 0.0
+    rows = p.zones
+    if p.constrained and rows is not None and rows.active:
+        # the site's zones, soft (:mod:`.zone_rows`): g . q_k + slack >= lower at the active rows, slack >= 0
+        active = np.argwhere(np.isfinite(rows.lower))  # (A, 2): knot and zone of each active row
+        slack = cp.Variable(len(active), nonneg=True, name="zone_slack")
+        states = q[rows.knots[active[:, 0]]]  # (A, 4)
+        gradient = rows.gradient[active[:, 0], active[:, 1]]
+        constraints["zones"] = cp.sum(cp.multiply(gradient, states), axis=1) + slack >= rows.lower[tuple(active.T)]
+        slack_cost = p.zone_penalty * cp.sum(slack)
 
     # ------------------------------------------------------------------ cost
     # tracking error e_k = h(q_lin_k) + J_k (q_k - q_lin_k) - h(q_ref_k), weighted w_k W per step and output
@@ -95,7 +105,7 @@ def formulate(p: TrackingProblem) -> Formulation:
     configuration = cp.sum_squares(cp.multiply(regularization, q - p.q_ref))
     # r (u - u_ref)^2 on the split, up to a constant: r (u+^2 + u-^2 - 2 u_ref (u+ - u-))
     inputs = cp.sum(cp.multiply(r, cp.square(u_plus) + cp.square(u_minus))) - 2 * cp.sum(cp.multiply(r * p.u_ref, u))
-    problem = cp.Problem(cp.Minimize(tracking + configuration + inputs), list(constraints.values()))
+    problem = cp.Problem(cp.Minimize(tracking + configuration + inputs + slack_cost), list(constraints.values()))
     return Formulation(problem, dx, u_plus, u_minus, constraints)
 
 
@@ -123,6 +133,10 @@ class CvxpyMpc(CheckedTickMpc):
     def reset(self) -> None:
         super().reset()
         self._plan = None
+
+    def keep_out(self, zones, base) -> None:
+        """The zone rows ``osqp`` takes (:mod:`.zone_rows`), as named constraints."""
+        self.builder.keep_out(zones, base)
 
     def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,
               stop_args: dict, start: float) -> MpcResult:

@@ -7,7 +7,8 @@ pressures and the bounds the measured state and actuator velocities (where the
 valve-lag prediction starts), all written in place into the fixed
 CSC patterns and passed to ``OSQP.update``, followed by a warm start from the
 shifted previous solution. OSQP then refactorises numerically (no symbolic work)
-and iterates from the warm start.
+and iterates from the warm start. With a site's zones (:meth:`OsqpMpc.keep_out`) the layout
+gains soft zone rows (:mod:`.zone_rows`) and is set up once more.
 """
 
 from __future__ import annotations
@@ -98,6 +99,22 @@ class OsqpMpc(CheckedTickMpc):
             self._time_limit = limit
             self._solver.update_settings(time_limit=limit)
 
+    def keep_out(self, zones, base) -> None:
+        """Soft zone rows in the QP (:mod:`.zone_rows`); the layout and solver are rebuilt when the number of rows
+        changes (a mission's first reference: its zones do not change)."""
+        self.builder.keep_out(zones, base)
+        if self.builder.zone_count != self.layout.zones:
+            self._build_qp(self.builder.zone_count)
+
+    def _build_qp(self, zones: int) -> None:
+        """Layout, assembler, warm start and solver for ``zones`` zone rows per knot."""
+        self.layout = QpLayout(self.config.steps, self.builder.zone_knots, zones)
+        self.assembler = QpAssembler(self.layout)
+        self.warm = WarmStarter(self.layout, self.builder.time_constant)
+        self._previous = None
+        self._nominal = self.assembler.values(self._nominal_problem())
+        self._new_solver()
+
     def reset(self) -> None:
         super().reset()
         self._previous = None
@@ -136,9 +153,33 @@ class OsqpMpc(CheckedTickMpc):
             return self._fail(stop_args, start, MpcError.INFEASIBLE,
                               f"contradictory bounds on {int(np.count_nonzero(values.l > values.u))} QP rows")
         self._update(values)
-        self._solver.warm_start(x=prediction.z, y=prediction.y)
+        x, y = self._zone_warm_start(values, prediction)
+        self._solver.warm_start(x=x, y=y)
         solved = self._solver.solve(raise_error=False)
         return self._interpret(problem, solved, stop_args, start)
+
+    def _zone_warm_start(self, values: QpValues, prediction: Prediction) -> tuple[np.ndarray, np.ndarray]:
+        """The warm start with each zone row's slack and duals made consistent with the prediction and the slack's cost.
+
+        A row the prediction breaks starts with the slack that makes it hold and the zone row's dual at the penalty
+        (the slack is used); one it keeps, with no slack and the dual the bound row needs for stationarity in the
+        slack, ``penalty + a_zone y_zone + a_slack y_slack = 0``. A row that enters the problem then starts where it
+        ends, instead of OSQP building a dual of the penalty's size from 0 over hundreds of iterations."""
+        lay = self.layout
+        z, y = prediction.z, prediction.y
+        if not lay.zones:
+            return z, y
+        S, rows = lay.A.slots, lay.rows
+        zone_coef, slack_coef = values.Ax[S["zone_slack"]], values.Ax[S["slack"]]
+        cost = values.q[lay.slack]
+        reached = np.einsum("kzj,kj->kz", values.Ax[S["zone_state"]], z[lay.dx[lay.knots]])
+        short = np.maximum(values.l[rows.zone] - reached, 0.0)  # inf - finite: no; -inf rows give 0
+        z, y = z.copy(), y.copy()
+        z[lay.slack] = short / zone_coef
+        y_zone = np.where(short > 0.0, -cost / zone_coef, np.clip(y[rows.zone], -cost / zone_coef, 0.0))
+        y[rows.zone] = y_zone
+        y[rows.slack] = -(cost + zone_coef * y_zone) / slack_coef
+        return z, y
 
     def _update(self, values: QpValues) -> None:
         """Pass the new data to OSQP; matrices only when they changed (that costs a refactorisation)."""

@@ -40,7 +40,9 @@ the velocities: the pump saturates what the opened valves demand, and that is th
 lagged reference), stroke bounds on the cylinder states (relaxed to a guaranteed
 recovery path when the start is outside a stroke or too fast to stop inside it,
 so the problem stays feasible), velocity bounds and the ramp rows. The reference is clipped to the strokes before it is
-tracked (a reference beyond a stroke is followed up to the stroke end). The
+tracked (a reference beyond a stroke is followed up to the stroke end). With a site's
+zones (:meth:`ProblemBuilder.keep_out`), soft rows keep the moving parts their stopping
+distance from each zone at every ``zone_stride``-th step (:mod:`.zone_rows`). The
 OSQP build, the ``cvxpy`` plugin (the reference formulation) and ``ilqr_al`` consume a :class:`TrackingProblem`.
 """
 
@@ -54,8 +56,12 @@ from numpy.typing import NDArray
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 
+from earthcut.model.frames import BasePose
+from earthcut.model.zones import SiteZones
+
 from .base import MpcConfig
 from .result import MpcNote
+from .zone_rows import ZoneRowData, ZoneRows, zone_knots
 
 FloatArray = NDArray[np.float64]
 
@@ -98,6 +104,8 @@ class TrackingProblem:
     stroke_lo: FloatArray  # (N, 3) cylinder length bounds at steps 1..N
     stroke_hi: FloatArray  # (N, 3)
     notes: tuple[MpcNote, ...] = ()
+    zones: ZoneRowData | None = None  # the zone rows (None: the site has none, or the builder was not told)
+    zone_penalty: float = 0.0  # cost per metre of a zone row's slack
 
     @property
     def steps(self) -> int:
@@ -163,12 +171,28 @@ class ProblemBuilder:
         self.ramps = config.actuator_dynamics and constrained
         # inputs measured in units of each actuator's reference velocity
         self.input_weight = config.input_weight / hyd.reference_velocity**2
+        #: the site's zone rows (:meth:`keep_out`) and the knots they sit at
+        self.zone_rows: ZoneRows | None = None
+        self.zone_knots = zone_knots(self.steps, config.zone_stride)
         if config.cost_space == "tip":
             self.output_weight = np.array([config.position_weight] * 3 + [config.angle_weight])
             self.config_weight = np.full(4, config.regularization)
         else:
             self.output_weight = np.asarray(config.configuration_weight, dtype=float)
             self.config_weight = np.zeros(4)
+
+    def keep_out(self, zones: SiteZones | None, base: BasePose | None) -> None:
+        """Zone rows for the site's ``zones`` with the machine standing at ``base`` from now on (None or empty: none)."""
+        if zones is None or zones.empty or not self.constrained:
+            self.zone_rows = None
+            return
+        cfg = self.config
+        self.zone_rows = ZoneRows(self.machine, zones, base, cfg.zone_buffer, cfg.zone_activation)
+
+    @property
+    def zone_count(self) -> int:
+        """Zone rows per knot (0: none)."""
+        return 0 if self.zone_rows is None else self.zone_rows.count
 
     # ------------------------------------------------------------------ outputs
 
@@ -282,6 +306,9 @@ class ProblemBuilder:
         step_weight[-1] *= cfg.terminal_weight
         if outside:
             notes.append(MpcNote.START_OUTSIDE_STROKE)
+        zones = None if self.zone_rows is None else self.zone_rows.linearise(q_lin, self.zone_knots)
+        if zones is not None and zones.active:
+            notes.append(MpcNote.ZONES_NEAR)
         return TrackingProblem(
             times=times, q0=q0.copy(), v0=v0, q_ref=q_ref, u_ref=u_ref, q_lin=q_lin, h_lin=h_lin, h_ref=h_ref,
             jac=jac, output_weight=self.output_weight, step_weight=step_weight, config_weight=self.config_weight,
@@ -290,4 +317,4 @@ class ProblemBuilder:
             velocity_max=self.velocity_max, area_extend=hyd.extend_area, area_retract=hyd.retract_area,
             flow_limit=hyd.pump_flow_max, flow_max=cfg.limit_margin * hyd.pump_flow_max, power_plus=plus,
             power_minus=minus, power_limit=hyd.power_max, power_max=cfg.limit_margin * hyd.power_max,
-            stroke_lo=lo, stroke_hi=hi, notes=tuple(notes))
+            stroke_lo=lo, stroke_hi=hi, notes=tuple(notes), zones=zones, zone_penalty=cfg.zone_penalty)

@@ -25,6 +25,12 @@ Rows, in this order (``c_k``, ``g_k``: see :mod:`.problem`)::
     bound_um[k,i] um[k, i]                                     (N, 4)
     ramp[k, i]    u[k] - g_k,i u[k-1]: how fast a velocity
                     can change (valve lag, swing inertia)      (N, 4)
+    zone[j, z]    zone z's linearised clearance at knot j,
+                    plus its slack (:mod:`.zone_rows`)         (K, Z)
+    slack[j, z]   the slack itself (>= 0)                      (K, Z)
+
+With zones the variables end with ``slack[j, z]`` (K, Z); without (``Z = 0``) the layout is
+the one above with no zone rows or slacks at all.
 
 (Written with velocity-change variables of their own, box-bounded and tied to the
 velocities by equality rows, the ramp limits took OSQP about twice the iterations
@@ -91,20 +97,26 @@ class RowBlocks:
     bound_up: IntArray  # (N, 4)
     bound_um: IntArray  # (N, 4)
     ramp: IntArray  # (N, 4)
+    zone: IntArray  # (K, Z)
+    slack: IntArray  # (K, Z)
 
 
 class QpLayout:
-    """Variable and row indices and the P and A patterns of the tracking QP with ``steps`` steps."""
+    """Variable and row indices and the P and A patterns of the tracking QP with ``steps`` steps, and ``zones`` zone
+    rows at each of the state indices ``knots`` (:func:`~.zone_rows.zone_knots`)."""
 
-    def __init__(self, steps: int):
+    def __init__(self, steps: int, knots: NDArray[np.intp] | None = None, zones: int = 0):
         n = self.steps = int(steps)
         if n < 1:
             raise ValueError("the MPC horizon needs at least one step")
+        self.knots = np.zeros(0, dtype=np.intp) if knots is None or zones == 0 else np.asarray(knots, dtype=np.intp)
+        self.zones = int(zones) if self.knots.size else 0
         # ------------------------------------------------------------ variables
         self.dx = np.arange(4 * (n + 1)).reshape(n + 1, 4)
         self.up = self.dx.size + np.arange(4 * n).reshape(n, 4)
         self.um = self.up.max() + 1 + np.arange(4 * n).reshape(n, 4)
-        self.n_var = int(self.um.max() + 1)
+        self.slack = self.um.max() + 1 + np.arange(self.knots.size * self.zones).reshape(self.knots.size, self.zones)
+        self.n_var = int(self.um.max() + 1 + self.slack.size)
         # ------------------------------------------------------------ rows
         offset = 0
 
@@ -116,7 +128,8 @@ class QpLayout:
             return block
 
         self.rows = RowBlocks(init=take(4), dyn=take(n, 4), flow=take(n), power=take(n), stroke=take(n, 3),
-                              bound_up=take(n, 4), bound_um=take(n, 4), ramp=take(n, 4))
+                              bound_up=take(n, 4), bound_um=take(n, 4), ramp=take(n, 4),
+                              zone=take(self.knots.size, self.zones), slack=take(self.knots.size, self.zones))
         self.n_con = offset
         # ------------------------------------------------------------ P (upper triangle)
         state_rows = self.dx[:, TRIU_I]  # (N+1, 10)
@@ -149,6 +162,10 @@ class QpLayout:
             "ramp_um": (r.ramp, self.um),
             "ramp_prev_up": (r.ramp[1:], self.up[:-1]),
             "ramp_prev_um": (r.ramp[1:], self.um[:-1]),
+            "zone_state": (np.repeat(r.zone[:, :, None], 4, axis=2),
+                           np.broadcast_to(self.dx[self.knots][:, None, :], r.zone.shape + (4,))),
+            "zone_slack": (r.zone, self.slack),
+            "slack": (r.slack, self.slack),
         })
 
     def split(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -157,7 +174,7 @@ class QpLayout:
 
     def join(self, dx: NDArray[np.float64], up: NDArray[np.float64], um: NDArray[np.float64]) -> NDArray[np.float64]:
         """The inverse of :meth:`split`."""
-        z = np.empty(self.n_var)
+        z = np.zeros(self.n_var)  # the slacks (if any) at 0
         z[self.dx] = dx
         z[self.up] = up
         z[self.um] = um

@@ -40,6 +40,7 @@ class MpcNote(enum.IntEnum):
     REFERENCE_OUTSIDE_STROKE = 2  #: the reference leaves a stroke; it is tracked clipped to the stroke
     LIMITS_ACTIVE = 3  #: flow or power is at its limit somewhere in the plan: the reference is slowed
     INACCURATE = 4  #: the solver stopped early but its solution keeps the limits
+    ZONES_NEAR = 5  #: a site zone is within the rows' activation distance of the plan: its rows keep the plan out
 
 
 @dataclass(frozen=True)

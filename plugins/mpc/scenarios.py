@@ -4,7 +4,9 @@
 fast for the pumps: about twice the flow the pumps give, and more power than the
 engine has while the stick and bucket push through the soil at high pressure
 (``digging_load``). ``gentle_motion`` moves every actuator at a fraction of its
-reference speed at low pressure, comfortably inside every limit.
+reference speed at low pressure, comfortably inside every limit. ``swing_across`` swings the
+arm over ``pit_below_bucket``, an exclusion zone whose top a chosen depth below the bucket puts
+the reference inside the zone's stopping margin (the MPC's zone rows, :mod:`.zone_rows`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
 from earthcut.model.units import BAR
+from earthcut.model.zones import ExclusionZone, SiteZones
 
 from .plant import LoadProfile
 
@@ -81,3 +84,20 @@ def light_load(pressure: float = 100.0) -> LoadProfile:
     p[:, 0] = pressure * BAR
     p[:, 1] = 0.6 * pressure * BAR
     return LoadProfile.constant(p)
+
+
+#: the plan square of ``pit_below_bucket``: ahead of the machine, under the arm at swing 0 [m]
+PIT_SQUARE = np.array([[3.0, -1.5], [12.0, -1.5], [12.0, 1.5], [3.0, 1.5]])
+
+
+def swing_across(machine: Machine) -> Trajectory:
+    """The arm at mid stroke swung from -0.6 to +0.6 rad over ``PIT_SQUARE`` in 8 s, held 1 s before and 3 s after."""
+    q0, q1 = machine.mid_stroke(-0.6), machine.mid_stroke(0.6)
+    return Trajectory(np.array([0.0, 1.0, 9.0, 12.0]), np.stack([q0, q0, q1, q1]), label="swing across the pit")
+
+
+def pit_below_bucket(machine: Machine, depth: float) -> SiteZones:
+    """An exclusion zone under ``PIT_SQUARE`` whose top lies ``depth`` below the bucket's lowest corner at mid stroke
+    (the bucket's stopping margin there is ~4.3 m: 3.3 m puts ``swing_across`` 1.2 m inside the margin)."""
+    bottom = float(machine.body_boxes(machine.mid_stroke(0.0)).corners()[-1][:, 2].min())
+    return SiteZones(exclusions=(ExclusionZone("pit", PIT_SQUARE, -20.0, bottom - depth),))

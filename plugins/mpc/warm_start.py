@@ -88,7 +88,7 @@ class WarmStarter:
         old = np.clip(np.searchsorted(previous.times, middle, side="right") - 1, 0, lay.steps - 1)
         inputs = previous.z[self._input_vars][old]
         q_lin = rollout(q0, inputs[:, :4] - inputs[:, 4:], np.diff(times), v0, self.time_constant)
-        z = np.empty(lay.n_var)
+        z = np.zeros(lay.n_var)  # zone slacks (if any) at 0
         z[lay.dx] = q_lin - q0
         z[self._input_vars] = inputs
         y = previous.y.copy()
