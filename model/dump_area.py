@@ -24,7 +24,7 @@ from .frames import BasePose
 from .grid import HeightMap
 from .kinematics import ArmKinematics
 from .work_share import polygon_contains
-from .zones import ExclusionZone
+from .zones import ExclusionZone, OverheadLine
 
 FloatArray = NDArray[np.float64]
 
@@ -49,9 +49,10 @@ class DumpArea:
     release_height: float  #: cutting edge above the original ground when the bucket opens [m]
     max_pile_height: float  #: highest the pile may rise above the original ground [m]
     floor: HeightMap | float = 0.0  #: the original ground under the area (a height map or one level) [m]
-    #: exclusion zones the arm must not swing over on its way to and from the area (the mission's,
-    #: :mod:`.zones`): the planner chooses the swing direction and the place in the area by them
-    keep_out: tuple[ExclusionZone, ...] = ()
+    #: exclusion zones the arm must not swing over and overhead lines it must keep clear of on its way to and from
+    #: the area (the mission's, :mod:`.zones`): the planner chooses the swing direction and the place in the area by
+    #: them, and checks every planned cycle against them
+    keep_out: tuple[ExclusionZone | OverheadLine, ...] = ()
 
     @staticmethod
     def disc(x: float, y: float, radius: float, release_height: float, max_pile_height: float,

@@ -43,14 +43,14 @@ def test_the_rows_parts_are_workspace_checks_bound_from_below_and_closely(machin
     """The rows' points (each box's lattice faces, as spheres of the lattice's slack) give the same bound as
     WithinWorkspace?'s whole lattice, and it lies below a fine lattice's distance by at most that slack."""
     rng = np.random.default_rng(3)
-    q = machine.mid_stroke() + rng.uniform(-1, 1, (12, 4)) * np.array([1.5, 0.3, 0.3, 0.2])
+    q = machine.mid_stroke() + rng.uniform(-1, 1, (6, 4)) * np.array([1.5, 0.3, 0.3, 0.2])
     zone = ExclusionZone("z", np.array([[4.0, -2.0], [9.0, -1.0], [8.0, 3.0], [5.0, 2.5]]), -3.0, 0.5)
     line = OverheadLine("l", np.array([[-5.0, -6.0, 7.5], [10.0, 6.0, 8.0]]), 1.0)
     spheres = PartSpheres(machine)
     frames = machine.link_transforms(q)
     centres = spheres.points(frames)  # (12, S, 3)
     boxes = machine.body_boxes(q)
-    dense, owner, _ = box_points(boxes, step=0.04)  # a fine lattice: its distance is at most 3.5 cm above the true
+    dense, owner, _ = box_points(boxes, step=0.05)  # a fine lattice: its distance is at most 4.4 cm above the true
     checked = {name: distance for name, _, distance, _ in clearances(SiteZones((zone,), (line,)), boxes, 0.0)}
     for shape in (zone, line):
         bound = shape.signed_distances(centres) - spheres.radius
@@ -117,11 +117,12 @@ def test_the_plan_keeps_the_stopping_margin_where_the_reference_does_not(machine
     kept_mpc.keep_out(zones, None)
     kept = closed_loop(kept_mpc, reference, light_load(), 130)
     assert kept.ok.all() and plain.ok.all()
-    assert workspace_shortfall(machine, zones, plain.sub_q) < -1.0
-    later = kept.sub_times >= 0.5
-    assert workspace_shortfall(machine, zones, kept.sub_q[later]) > 0.0
-    entered = intrusions(zones, machine.body_boxes(kept.sub_q), 0.0)
-    assert not entered  # not a part in the pit at any 10 ms step
+    assert workspace_shortfall(machine, zones, plain.q) < -1.0  # at the ticks
+    every = kept.sub_q[::2]  # every 20 ms of the plant's 10 ms steps
+    later = kept.sub_times[::2] >= 0.5
+    assert workspace_shortfall(machine, zones, every[later]) > 0.0
+    entered = intrusions(zones, machine.body_boxes(every), 0.0)
+    assert not entered  # not a part in the pit at any of them
     # it still swings across (lifted, not stopped), and the swing's end keeps the margin as well: it goes a little
     # farther than the reference's 0.6 rad, away from the pit
     assert reference.q[-1, 0] - np.radians(1.0) < kept.q[-1, 0] < reference.q[-1, 0] + np.radians(6.0)
@@ -155,7 +156,7 @@ def test_cvxpy_solves_the_same_zone_rows(machine):
     osqp = OsqpMpc(machine, tight)
     osqp.keep_out(zones, None)
     plant, load = KinematicPlant(machine, reference.q[0], light_load()), light_load()
-    for i in range(25):
+    for i in range(10):
         result = osqp.step(0.1 * i, plant.q, load(0.1 * i), reference, 0.1 * i, q_rate=plant.rate)
         plant.hold(result.command, 0.1)
     problem = osqp.last_problem

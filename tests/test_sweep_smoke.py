@@ -1,7 +1,7 @@
 """The smoke benchmark on a local Ray, killed midway with SIGKILL and resumed; and a sweep with a broken run.
 
-``missions/benchmarks/smoke.yaml`` (two short missions, two seeds: 4 runs) is started as its own
-process, as a user starts it. Once its first run has finished and before the last has started,
+``missions/benchmarks/smoke.yaml`` (two short missions; here with its first seed alone: 2 runs) is started as
+its own process, as a user starts it. Once its first run has finished and before the last has started,
 the driver is killed with SIGKILL — no handler runs, nothing is flushed, and its local Ray goes
 with it. ``earthcut sweep --resume`` then runs only what was left: the runs finished before the
 kill keep their folders untouched, and the sweep ends with every run a success.
@@ -79,10 +79,23 @@ def table_of(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def smoke_one_seed(folder: Path) -> Path:
+    """The smoke benchmark with seed 0 alone (2 runs, its two missions), written into ``folder``: half the runs of the
+    shipped file, which is all a kill midway and a resume need (one run done before the kill, one killed)."""
+    text = SMOKE.read_text().replace("seed: [0, 1]", "seed: [0]")
+    for mission in ("short/level_patch.yaml", "short/level_patch_inspected.yaml"):
+        text = text.replace(f"  - {mission}\n", f"  - {SMOKE.parent / mission}\n")
+    assert "seed: [0]" in text and str(SMOKE.parent) in text, "the smoke benchmark's file changed: update this"
+    path = folder / "smoke.yaml"
+    path.write_text(text)
+    return path
+
+
 def test_the_smoke_benchmark_killed_midway_resumes_and_runs_only_what_was_left(tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "smoke"
-    driver = start_sweep(SMOKE, out, workers=1)  # one run at a time: the least run twice (the one killed)
+    sweep = smoke_one_seed(tmp_path)
+    driver = start_sweep(sweep, out, workers=1)  # one run at a time: the least run twice (the one killed)
     deadline = time.monotonic() + 600
     try:
         while not any(r["status"] == "success" for r in records(out).values()):
@@ -102,14 +115,14 @@ def test_the_smoke_benchmark_killed_midway_resumes_and_runs_only_what_was_left(t
         time.sleep(0.5)
     run_ids = sorted(p.name for p in (out / "runs").iterdir())
     done_before = [run for run in run_ids if finished(out / "runs" / run)]  # ended by themselves before the kill
-    assert len(run_ids) == 4 and 1 <= len(done_before) < 4  # midway: some finished, some not
+    assert len(run_ids) == 2 and len(done_before) == 1  # midway: one finished, one not
     kept = {run: (out / "runs" / run / REPORT_FILE).stat().st_mtime_ns for run in done_before}
     recorded = records(out)
 
-    resumed = start_sweep(SMOKE, out, "--resume", workers=1)
+    resumed = start_sweep(sweep, out, "--resume", workers=1)
     output = resumed.communicate(timeout=900)[0].decode()
     assert resumed.returncode == 0, output
-    assert f"4 runs ({len(done_before)} already done): 4 success" in output
+    assert f"2 runs ({len(done_before)} already done): 2 success" in output
     after = records(out)
     for run in done_before:  # not run again: the same report file (and record, where the sweep wrote one)
         assert (out / "runs" / run / REPORT_FILE).stat().st_mtime_ns == kept[run]
@@ -123,8 +136,8 @@ def test_the_smoke_benchmark_killed_midway_resumes_and_runs_only_what_was_left(t
     for row in table:  # each run left its mission within tolerance on the simulator's true terrain
         assert float(row["final_mean_abs_m"]) <= 0.10 and float(row["final_within"]) >= 0.95, row
     inspected = [r for r in table if "inspected" in r["mission"]]
-    assert len(inspected) == 2 and all(r["inspections_passed"] == "1" for r in inspected)
-    assert "4 success" in (out / SUMMARY_FILE).read_text()
+    assert len(inspected) == 1 and all(r["inspections_passed"] == "1" for r in inspected)
+    assert "2 success" in (out / SUMMARY_FILE).read_text()
 
 
 TINY_WITH_A_BROKEN_RUN = f"""\

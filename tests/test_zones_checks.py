@@ -47,7 +47,8 @@ def test_a_mission_with_zones_clear_of_its_work_loads(tmp_path):
     zones = mission.site_zones()
     assert [z.name for z in zones.exclusions] == ["skip"] and zones.exclusions[0].z_high == 4.0
     assert zones.lines[0].clearance == 3.0 and zones.services[0].depth == 1.2
-    assert [z.name for z in mission.dump_area().keep_out] == ["skip"]  # the planner sees them with the dump area
+    # the planner sees the exclusion zones and the lines with the dump area
+    assert [z.name for z in mission.dump_area().keep_out] == ["skip", "11 kV line"]
 
 
 def test_no_zones_section_means_no_zones():

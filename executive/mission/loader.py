@@ -167,13 +167,15 @@ def dump_outline(spec: Mission) -> np.ndarray:
 
 def dump_area(spec: Mission) -> DumpArea:
     """The mission's dump area; its floor is the initial ground over the area (and a cell around it). Its
-    ``keep_out`` is the mission's exclusion zones, which the swing to and from it must not pass over."""
+    ``keep_out`` is the mission's exclusion zones and overhead lines, which the swing to and from it must not pass
+    over or near."""
     d, cell = spec.dump_site, spec.site.cell
     outline = dump_outline(spec)
     (x0, y0), (x1, y1) = outline.min(axis=0) - cell, outline.max(axis=0) + cell
     grid = GridSpec.covering((float(x0), float(x1)), (float(y0), float(y1)), cell)
     floor = HeightMap(grid, rasterize(spec.site.ground, grid))
-    return DumpArea(outline, d.release_height, d.pile_limit, floor, keep_out=site_zones(spec).exclusions)
+    zones = site_zones(spec)
+    return DumpArea(outline, d.release_height, d.pile_limit, floor, keep_out=zones.exclusions + zones.lines)
 
 
 def site_zones(spec: Mission) -> SiteZones:

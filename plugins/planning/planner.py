@@ -322,7 +322,7 @@ class ExcavationPlanner(PlanningPlugin):
             blocked = path_blocker(self.machine, keep_out, base, q)
             if blocked is not None:
                 return CyclePlan(Outcome.NO_COLLISION_FREE_PATH, f"phase {i + 1} ({name}): the planned path passes "
-                                                                 f"the arm over exclusion zone '{blocked[0]}' (at knot "
+                                                                 f"the arm over or near zone '{blocked[0]}' (at knot "
                                                                  f"{blocked[1] + 1} of {len(q)})", kind=profile.kind,
                                  selection=selection, profile=profile, paths=tuple(paths), timings_ms=timings,
                                  plane=plane)
@@ -378,7 +378,7 @@ class ExcavationPlanner(PlanningPlugin):
         blocker = swing_blocker(self.machine, keep_out, base, start_q, profile.q[0])
         if blocker is not None:
             return CyclePlan(Outcome.NO_COLLISION_FREE_PATH, f"phase 1 (approach): the swing from the start to the cut "
-                                                             f"passes the arm over exclusion zone '{blocker}'")
+                                                             f"passes the arm over or near zone '{blocker}'")
         before = self.collision_field(filled, grid, base, swing)
         # swing high, then come down onto the point of attack from above: A* leg by leg
         hover = hover_pose(self.arm, before, profile.q[0], margin=c.clearance)

@@ -1,4 +1,4 @@
-"""Which way to swing between the cut and the dump so that the arm passes over no exclusion zone.
+"""Which way to swing between the cut and the dump so that the arm passes over no exclusion zone, nor near a line.
 
 A swing from the cut's end to the carry pose over the dump can go either way round: the
 direct one (the planner's swing coordinate between the two) or the other (the carry pose a
@@ -12,6 +12,11 @@ Once a cycle's phases are planned, :func:`path_blocker` checks every configurati
 the cut pass through (densified to ``SWING_STEP`` of swing between knots), in its own arm shape
 and with its own stopping distance: an A* leg that lifts the arm past what either end's shape
 reaches over a zone is refused with the zone's name. ``WithinWorkspace?`` still checks every tick.
+
+The zones are the dump area's ``keep_out``: the mission's exclusion zones and overhead lines (an arm
+lifted into a line's clearance is refused like one over a zone). Buried services are not checked
+here: only the cut goes down, and the mission checks refuse a region of interest whose target lies
+below a service's allowed depth; the MPC and the tick check keep the bucket above it.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from earthcut.model.frames import BasePose
 from earthcut.model.machine import Machine
 from earthcut.model.stopping import STOPPING_TIME, stopping_margins
-from earthcut.model.zones import ExclusionZone, SiteZones, intrusions
+from earthcut.model.zones import ExclusionZone, OverheadLine, SiteZones, intrusions
 
 FloatArray = NDArray[np.float64]
 
@@ -36,10 +41,18 @@ PLAN_STEP = 0.5
 #: the links that swing (the crawler's boxes stay where they are)
 SWUNG_LINKS = ("cabin", "boom", "stick", "bucket")
 
+Zone = ExclusionZone | OverheadLine
 
-def swing_blocker(machine: Machine, zones: Sequence[ExclusionZone], base: BasePose, start: ArrayLike,
+
+def _site(zones: Sequence[Zone]) -> SiteZones:
+    """The zones (exclusion zones and overhead lines, in any order) as a :class:`SiteZones`."""
+    return SiteZones(exclusions=tuple(z for z in zones if isinstance(z, ExclusionZone)),
+                     lines=tuple(z for z in zones if isinstance(z, OverheadLine)))
+
+
+def swing_blocker(machine: Machine, zones: Sequence[Zone], base: BasePose, start: ArrayLike,
                   goal: ArrayLike, time: float = STOPPING_TIME) -> str | None:
-    """The first exclusion zone the swing from configuration ``start`` to ``goal`` passes the arm over (in either end's
+    """The first zone the swing from configuration ``start`` to ``goal`` passes the arm over, or near (in either end's
     arm shape), or None."""
     if not zones:
         return None
@@ -49,13 +62,13 @@ def swing_blocker(machine: Machine, zones: Sequence[ExclusionZone], base: BasePo
     q = np.concatenate([np.column_stack([swings, np.broadcast_to(end[1:], (count, 3))]) for end in (start, goal)])
     boxes = machine.body_boxes(q, base, links=SWUNG_LINKS)
     margins = stopping_margins(machine, q, base, time, boxes)
-    found = intrusions(SiteZones(exclusions=tuple(zones)), boxes, margins, step=PLAN_STEP)
+    found = intrusions(_site(zones), boxes, margins, step=PLAN_STEP)
     return found[0].zone if found else None
 
 
-def path_blocker(machine: Machine, zones: Sequence[ExclusionZone], base: BasePose, q: ArrayLike,
+def path_blocker(machine: Machine, zones: Sequence[Zone], base: BasePose, q: ArrayLike,
                  time: float = STOPPING_TIME) -> tuple[str, int] | None:
-    """The first exclusion zone the path ``q`` (K, 4) passes the house or the arm over, and the knot of ``q`` where
+    """The first zone the path ``q`` (K, 4) passes the house or the arm over (a line: near), and the knot of ``q`` where
     it comes nearest (or the last before), each configuration in its own arm shape and kept its stopping distance;
     None when clear.
     Knots more than ``SWING_STEP`` of swing apart are joined by configurations linearly in between."""
@@ -69,11 +82,11 @@ def path_blocker(machine: Machine, zones: Sequence[ExclusionZone], base: BasePos
     knot_of = np.append(knot, len(q) - 1)
     boxes = machine.body_boxes(dense, base, links=SWUNG_LINKS)
     margins = stopping_margins(machine, dense, base, time, boxes)
-    found = intrusions(SiteZones(exclusions=tuple(zones)), boxes, margins, step=PLAN_STEP)
+    found = intrusions(_site(zones), boxes, margins, step=PLAN_STEP)
     return (found[0].zone, int(knot_of[found[0].index])) if found else None
 
 
-def choose_swing(machine: Machine, zones: Sequence[ExclusionZone], base: BasePose, start: ArrayLike,
+def choose_swing(machine: Machine, zones: Sequence[Zone], base: BasePose, start: ArrayLike,
                  goal: ArrayLike) -> tuple[float | None, str | None]:
     """The goal's swing angle to plan to (the direct one, else a turn on the other way) and None; or None and the
     zone that blocks both ways."""
