@@ -267,10 +267,11 @@ def unexplained(points: FloatArray, envelope: Envelope, ground: FloatArray | Cal
     own = boxes.contains_xyz(px, py, pz, settings.body_margin)
     if BUCKET in boxes.names:
         b = boxes.names.index(BUCKET)
-        bucket = BoxSet((BUCKET,), boxes.centres[b:b + 1], boxes.rotations[b:b + 1], boxes.half_extents[b:b + 1])
         rest = np.flatnonzero(~own)  # the bucket's grown box only where no body box holds the point
-        own[rest] = bucket.contains_xyz(px[rest], py[rest], pz[rest], settings.bucket_margin)
+        own[rest] = _in_box(px[rest], py[rest], pz[rest], boxes.centres[b], boxes.rotations[b],
+                            boxes.half_extents[b] + settings.bucket_margin)
         if falling:  # the column under the bucket, ground to the bucket's top
+            bucket = BoxSet((BUCKET,), boxes.centres[b:b + 1], boxes.rotations[b:b + 1], boxes.half_extents[b:b + 1])
             corners = bucket.corners()[0]
             centre = corners[:, :2].mean(axis=0)
             reach = float(np.hypot(*(corners[:, :2] - centre).T).max()) + settings.fall_margin
@@ -280,6 +281,17 @@ def unexplained(points: FloatArray, envelope: Envelope, ground: FloatArray | Cal
         own |= (px - c[0]) ** 2 + (py - c[1]) ** 2 + (pz - c[2]) ** 2 <= settings.dust_radius ** 2
     keep[idx[own]] = False
     return keep
+
+
+def _in_box(x: FloatArray, y: FloatArray, z: FloatArray, centre: FloatArray, rotation: FloatArray,
+            half: FloatArray) -> NDArray[np.bool_]:
+    """Which points lie in one oriented box (its axes the columns of ``rotation``), the exact test of
+    :meth:`BoxSet.contains_xyz` without its raster, which only pays for itself over several boxes."""
+    dx, dy, dz = x - centre[0], y - centre[1], z - centre[2]
+    inside = np.abs(dx * rotation[0, 0] + dy * rotation[1, 0] + dz * rotation[2, 0]) <= half[0]
+    inside &= np.abs(dx * rotation[0, 1] + dy * rotation[1, 1] + dz * rotation[2, 1]) <= half[1]
+    inside &= np.abs(dx * rotation[0, 2] + dy * rotation[1, 2] + dz * rotation[2, 2]) <= half[2]
+    return inside
 
 
 # ----------------------------------------------------------------------------- clusters
@@ -347,7 +359,7 @@ class IntrusionWatch:
             self.reference.update(estimate, time, bucket, frozen=held)
         if not bool(self.machine.holds_soil(q)):
             self.last_spill = time
-        self.dust = self._dust_cloud(time, q, base)
+        self.dust = self._dust_cloud(time, frames)
         envelope = watch_envelope(self.machine, q, base, s, rates, travel_to, boxes, frames)
         self.last_envelope = envelope
         if not scanned:
@@ -362,11 +374,12 @@ class IntrusionWatch:
         kept = points[mask]
         return self._cluster(kept, self.reference.at(kept[:, :2]), envelope, boxes)
 
-    def _dust_cloud(self, time: float, q: FloatArray, base: BasePose) -> FloatArray | None:
+    def _dust_cloud(self, time: float, frames: dict) -> FloatArray | None:
         """The centre of the dust cloud of the cutting edge (module doc), or None when it has not cut for
-        ``dust_time``: the edge cuts while within ``cut_height`` of the ground reference under it."""
+        ``dust_time``: the edge cuts while within ``cut_height`` of the ground reference under it. The edge's
+        middle is the bucket link's end (``tip_position``, from the link frames the update has)."""
         s = self.settings
-        tip = np.asarray(self.machine.kinematics.tip_position(q, base), dtype=float)
+        tip = frames["bucket"].apply(np.array([self.machine.kinematics.link_lengths[2], 0.0, 0.0]))
         ground = float(self.reference.at(tip[None, :2])[0])
         if np.isfinite(ground) and tip[2] <= ground + s.cut_height:
             self.last_cut = time
