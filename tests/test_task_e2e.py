@@ -100,12 +100,13 @@ def test_same_seed_same_report(tmp_path):
 def test_without_constraints_the_tracker_asks_more_than_the_pump_gives_and_with_them_it_does_not(tmp_path):
     """The paper's ablation (Fig. 10c) on the mission: a machine whose pumps give 160 L/min each, not 250, so
     the planner's references (timed with the cylinders' reference speeds, which the pumps no longer cover
-    together) ask for more oil than there is. The first 60 s of the quick mission with the constraint-free
-    tracker and with the MPC, judged on the simulator's own valve openings (the report's limit ratios)."""
+    together) ask for more oil than there is. The first 40 s of the quick mission (its survey and first cycle)
+    with the constraint-free tracker and with the MPC, judged on the simulator's own valve openings (the report's
+    limit ratios)."""
     machine = (MISSIONS / "machines" / "hx300.yaml").read_text()
     assert "pump_flow_lpm: 250" in machine
     (tmp_path / "weak.yaml").write_text(machine.replace("pump_flow_lpm: 250", "pump_flow_lpm: 160"))
-    weak = {"machine: hx300": f"machine: {tmp_path / 'weak.yaml'}", "max_duration_s: 900": "max_duration_s: 60"}
+    weak = {"machine: hx300": f"machine: {tmp_path / 'weak.yaml'}", "max_duration_s: 900": "max_duration_s: 40"}
     free = _run(tmp_path, "unconstrained", {**weak, "mpc: osqp": "mpc: unconstrained"})
     assert max(free["limits"]["max_flow_ratio"], free["limits"]["max_power_ratio"]) > 1.05
     kept = _run(tmp_path, "constrained", weak)

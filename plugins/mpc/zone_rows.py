@@ -6,7 +6,7 @@ keep the MPC's plan out as well, so that a tracking error, an overshoot or a cor
 does not take the arm there: at the *knots* ``k = stride, 2 stride, ..., N`` of the
 horizon, for every zone, the clearance of the machine's moving parts
 
-    c_z(q) = min over parts b, samples s of  d_z(p_s(q)) - R_b - m_b(q_lin) - buffer >= 0
+    c_z(q) = min over parts b, samples s of  d_z(p_s(q)) - R - m_b(q_lin) - buffer >= 0
 
 linearised at the predicted state ``q_lin_k`` (the same trajectory the cost is linearised
 along) to ``c + g . (q_k - q_lin_k) >= 0``. ``d_z`` is the zone's signed distance (negative
@@ -18,14 +18,16 @@ trip on the plan's own linearisation error.
 
 **The parts as ``WithinWorkspace?`` sees them.** Each body box (the crawler's excepted: the
 MPC cannot move it) is sampled on the lattice the check every tick uses
-(:func:`~earthcut.model.zones.box_points`, ``TICK_STEP``), whose points, as spheres of the
-lattice's ``slack``, cover the box: ``d - R`` is the same lower bound on the box's distance the
-check compares with the margin, so a plan whose rows hold passes the check by ``buffer`` (less
-the linearisation's error). A part is looked at only where its centre could be that near
-(a Lipschitz screen), so a site's far zones cost nothing. Each row takes the worst sample at ``q_lin``; its gradient is the zone's
-distance gradient there (central differences on the point) times the sample's motion
-with each joint (forward differences of the link frames). A row is active only where the
-clearance at ``q_lin`` is below ``activation``; others are left out (infinite bound).
+(:func:`~earthcut.model.zones.box_points`, ``TICK_STEP``), the points on its faces only (a
+zone outside a box is nearest to those). As spheres of the lattice's ``slack`` (``R``) they
+cover the box: ``d - R`` is the lower bound on the box's distance the check compares with the
+margin, so a plan whose rows hold passes the check by ``buffer`` (less the linearisation's
+error). A part is looked at only where its centre could be that near (a Lipschitz screen),
+so a site's far zones cost nothing. Each row takes the worst sample at ``q_lin``; its
+gradient is the zone's distance gradient there (central differences on the point) times the
+sample's motion with each joint (forward differences of the link frames). A row is active
+only where the clearance at ``q_lin`` is below ``activation``; others are left out (infinite
+bound).
 
 The rows are *soft*: a slack per row with an exact (linear) penalty, so a start already
 within the margin (or unable to stop before it) still gives a plan — the one that leaves
