@@ -93,13 +93,20 @@ class BoxSet:
             mine = np.flatnonzero(bits & np.uint64(1 << b))
             if mine.size == 0:
                 continue
-            dx, dy, dz = cx[mine] - self.centres[b, 0], cy[mine] - self.centres[b, 1], cz[mine] - self.centres[b, 2]
-            rotation = self.rotations[b]  # columns are the box axes: local = R^T (p - c)
-            ok = np.abs(dx * rotation[0, 0] + dy * rotation[1, 0] + dz * rotation[2, 0]) <= half[b, 0]
-            ok &= np.abs(dx * rotation[0, 1] + dy * rotation[1, 1] + dz * rotation[2, 1]) <= half[b, 1]
-            ok &= np.abs(dx * rotation[0, 2] + dy * rotation[1, 2] + dz * rotation[2, 2]) <= half[b, 2]
+            ok = in_box(cx[mine], cy[mine], cz[mine], self.centres[b], self.rotations[b], half[b])
             inside[candidates[mine[ok]]] = True
         return inside
+
+
+def in_box(x: FloatArray, y: FloatArray, z: FloatArray, centre: FloatArray, rotation: FloatArray,
+           half: FloatArray) -> NDArray[np.bool_]:
+    """Which points lie in one oriented box (its axes the columns of ``rotation``: local = R^T (p - c)), by
+    coordinate arrays: :meth:`BoxSet.contains_xyz`'s exact test, and on its own where one box needs no raster."""
+    dx, dy, dz = x - centre[0], y - centre[1], z - centre[2]
+    inside = np.abs(dx * rotation[0, 0] + dy * rotation[1, 0] + dz * rotation[2, 0]) <= half[0]
+    inside &= np.abs(dx * rotation[0, 1] + dy * rotation[1, 1] + dz * rotation[2, 1]) <= half[1]
+    inside &= np.abs(dx * rotation[0, 2] + dy * rotation[1, 2] + dz * rotation[2, 2]) <= half[2]
+    return inside
 
 
 @dataclass(frozen=True)

@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .bodies import BoxSet
+from .bodies import BoxSet, in_box
 from .frames import BasePose
 from .grid import GridSpec, HeightMap
 from .lazy import LazyModule
@@ -268,7 +268,7 @@ def unexplained(points: FloatArray, envelope: Envelope, ground: FloatArray | Cal
     if BUCKET in boxes.names:
         b = boxes.names.index(BUCKET)
         rest = np.flatnonzero(~own)  # the bucket's grown box only where no body box holds the point
-        own[rest] = _in_box(px[rest], py[rest], pz[rest], boxes.centres[b], boxes.rotations[b],
+        own[rest] = in_box(px[rest], py[rest], pz[rest], boxes.centres[b], boxes.rotations[b],
                             boxes.half_extents[b] + settings.bucket_margin)
         if falling:  # the column under the bucket, ground to the bucket's top
             bucket = BoxSet((BUCKET,), boxes.centres[b:b + 1], boxes.rotations[b:b + 1], boxes.half_extents[b:b + 1])
@@ -281,17 +281,6 @@ def unexplained(points: FloatArray, envelope: Envelope, ground: FloatArray | Cal
         own |= (px - c[0]) ** 2 + (py - c[1]) ** 2 + (pz - c[2]) ** 2 <= settings.dust_radius ** 2
     keep[idx[own]] = False
     return keep
-
-
-def _in_box(x: FloatArray, y: FloatArray, z: FloatArray, centre: FloatArray, rotation: FloatArray,
-            half: FloatArray) -> NDArray[np.bool_]:
-    """Which points lie in one oriented box (its axes the columns of ``rotation``), the exact test of
-    :meth:`BoxSet.contains_xyz` without its raster, which only pays for itself over several boxes."""
-    dx, dy, dz = x - centre[0], y - centre[1], z - centre[2]
-    inside = np.abs(dx * rotation[0, 0] + dy * rotation[1, 0] + dz * rotation[2, 0]) <= half[0]
-    inside &= np.abs(dx * rotation[0, 1] + dy * rotation[1, 1] + dz * rotation[2, 1]) <= half[1]
-    inside &= np.abs(dx * rotation[0, 2] + dy * rotation[1, 2] + dz * rotation[2, 2]) <= half[2]
-    return inside
 
 
 # ----------------------------------------------------------------------------- clusters

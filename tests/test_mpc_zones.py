@@ -30,7 +30,7 @@ from earthcut.plugins.mpc.osqp_mpc import OsqpMpc
 from earthcut.plugins.mpc.plant import KinematicPlant, closed_loop
 from earthcut.plugins.mpc.result import MpcNote
 from earthcut.plugins.mpc.scenarios import PIT_SQUARE, light_load, pit_below_bucket, swing_across
-from earthcut.plugins.mpc.zone_rows import PartSpheres, ZoneRows, zone_knots
+from earthcut.plugins.mpc.zone_rows import PartLattice, ZoneRows, zone_knots
 from task_world import KinematicBackend, SoilLevel
 
 SQUARE = PIT_SQUARE
@@ -46,14 +46,14 @@ def test_the_rows_parts_are_workspace_checks_bound_from_below_and_closely(machin
     q = machine.mid_stroke() + rng.uniform(-1, 1, (6, 4)) * np.array([1.5, 0.3, 0.3, 0.2])
     zone = ExclusionZone("z", np.array([[4.0, -2.0], [9.0, -1.0], [8.0, 3.0], [5.0, 2.5]]), -3.0, 0.5)
     line = OverheadLine("l", np.array([[-5.0, -6.0, 7.5], [10.0, 6.0, 8.0]]), 1.0)
-    spheres = PartSpheres(machine)
+    spheres = PartLattice(machine)
     frames = machine.link_transforms(q)
     centres = spheres.points(frames)  # (12, S, 3)
     boxes = machine.body_boxes(q)
     dense, owner, _ = box_points(boxes, step=0.05)  # a fine lattice: its distance is at most 4.4 cm above the true
     checked = {name: distance for name, _, distance, _ in clearances(SiteZones((zone,), (line,)), boxes, 0.0)}
     for shape in (zone, line):
-        bound = shape.signed_distances(centres) - spheres.radius
+        bound = shape.signed_distances(centres) - spheres.slack
         lattice = shape.distances(dense)
         for b in spheres.boxes:
             near = checked[shape.name][:, b] > 0.05

@@ -26,7 +26,8 @@ FloatArray = NDArray[np.float64]
 #: factors on the zone rows and on their slacks' bound rows: a zone row's dual is the cost of a metre of clearance,
 #: ~1e5 where it holds the arm up against the reference, and a slack's bound row carries up to the 1e6 penalty;
 #: scaled, both come near the other rows' duals, where OSQP's one step size suits them (closed loop, a reference
-#: 1 m into a zone's margin: ~70 iterations a tick against 200-550 unscaled; clear of it: 2-6 either way)
+#: 1.2 m into a zone's margin, with ``OsqpMpc``'s slack warm start: ~50 iterations a tick against 200-550 unscaled;
+#: clear of it: 2-10)
 ZONE_ROW_SCALE = 30.0
 SLACK_ROW_SCALE = 30.0
 

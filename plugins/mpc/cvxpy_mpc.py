@@ -4,8 +4,8 @@ The same problem as ``osqp`` solves each tick — the :class:`~.problem.ProblemB
 model (valve lag, swing acceleration), cost (tip or configuration space, linearised along
 the prediction from the previous plan) and limits (flow, power at the measured pressures,
 strokes with their recovery paths, velocities, ramps; the site's zones as soft rows,
-:mod:`.zone_rows`) — written as readable cvxpy expressions with named constraints instead of :mod:`.qp_layout`'s fixed sparsity pattern,
-:mod:`.assembly`'s slot maps and row scaling. It is where a researcher changes the
+:mod:`.zone_rows`) — written as readable cvxpy expressions with named constraints instead of
+:mod:`.qp_layout`'s fixed sparsity pattern, :mod:`.assembly`'s slot maps and row scaling. It is where a researcher changes the
 problem first (a new limit, another cost term) and checks the effect in closed loop,
 before carrying the change into the fast build; and it is the tests' reference for that
 build. It is set up anew every tick, so it is much slower (``docs/mpc.md``).

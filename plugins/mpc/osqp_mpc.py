@@ -173,7 +173,7 @@ class OsqpMpc(CheckedTickMpc):
         zone_coef, slack_coef = values.Ax[S["zone_slack"]], values.Ax[S["slack"]]
         cost = values.q[lay.slack]
         reached = np.einsum("kzj,kj->kz", values.Ax[S["zone_state"]], z[lay.dx[lay.knots]])
-        short = np.maximum(values.l[rows.zone] - reached, 0.0)  # inf - finite: no; -inf rows give 0
+        short = np.maximum(values.l[rows.zone] - reached, 0.0)  # how far each row misses; rows left out (-inf): 0
         z, y = z.copy(), y.copy()
         z[lay.slack] = short / zone_coef
         y_zone = np.where(short > 0.0, -cost / zone_coef, np.clip(y[rows.zone], -cost / zone_coef, 0.0))

@@ -53,10 +53,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from earthcut.model.frames import BasePose
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
-
-from earthcut.model.frames import BasePose
 from earthcut.model.zones import SiteZones
 
 from .base import MpcConfig

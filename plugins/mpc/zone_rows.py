@@ -79,7 +79,7 @@ def zone_knots(steps: int, stride: int) -> NDArray[np.intp]:
     return knots.astype(np.intp)
 
 
-class PartSpheres:
+class PartLattice:
     """The machine's moving boxes as the lattice ``WithinWorkspace?`` checks, in their links' frames: every point a
     sphere of radius ``slack`` (the lattice's), which together cover each box (see the module docstring)."""
 
@@ -94,7 +94,7 @@ class PartSpheres:
         moving = np.isin(owner, self.boxes) & on_face
         self.local = points[moving]  # (S, 3) in their links' frames
         self.owner = owner[moving]  # (S,) body box index (of the machine's full box list)
-        self.radius = np.full(len(self.owner), slack)  # (S,)
+        self.slack = float(slack)  #: every box point lies within this of a lattice point [m]
         #: per moving box: how far any of its lattice points lies from its centre, plus the slack [m] (the screen)
         self.reach = np.linalg.norm(model.half_extents[self.boxes], axis=1) + slack
         self.slot = np.searchsorted(self.boxes, self.owner)  # (S,) index into ``boxes``
@@ -127,7 +127,7 @@ class ZoneRows:
         self.buffer = float(buffer)
         self.activation = float(activation)
         self.stopping_time = float(stopping_time)
-        self.spheres = PartSpheres(machine)
+        self.lattice = PartLattice(machine)
         #: each zone's signed distance of points (..., 3) and whether it is a buried service (bucket only)
         self._distances = ([(z.signed_distances, False) for z in zones.exclusions]
                            + [(z.signed_distances, False) for z in zones.lines]
@@ -141,38 +141,38 @@ class ZoneRows:
     def linearise(self, q_lin: FloatArray, knots: NDArray[np.intp]) -> ZoneRowData:
         """Rows at the ``knots`` of the predicted states ``q_lin`` (N+1, 4).
 
-        A part is sampled only where its centre's distance less its spheres' reach could come within
+        A part is sampled only where its centre's distance less its points' reach could come within
         ``activation`` of its margin (the distance is 1-Lipschitz); far from every zone that is no part at all."""
-        machine, spheres = self.machine, self.spheres
+        machine, lattice = self.machine, self.lattice
         q = q_lin[knots]  # (K, 4)
         frames = machine.link_transforms(q, self.base)
         boxes = machine.bodies.boxes(frames)
-        margins = stopping_margins(machine, q, self.base, self.stopping_time, boxes)[:, spheres.boxes]  # (K, B)
-        down = (stopping_margins(machine, q, self.base, self.stopping_time, boxes, vertical=True)[:, spheres.boxes]
+        margins = stopping_margins(machine, q, self.base, self.stopping_time, boxes)[:, lattice.boxes]  # (K, B)
+        down = (stopping_margins(machine, q, self.base, self.stopping_time, boxes, vertical=True)[:, lattice.boxes]
                 if self.zones.services else margins)
-        centres = boxes.centres[:, spheres.boxes]  # (K, B, 3)
+        centres = boxes.centres[:, lattice.boxes]  # (K, B, 3)
         k, z = len(knots), self.count
         gradient, lower = np.zeros((k, z, 4)), np.full((k, z), -np.inf)
         clearance = np.full((k, z), np.inf)
         for i, (distance, service) in enumerate(self._distances):
             keep = margins if not service else down
             if service:  # inf off the polygon: no Lipschitz screen, only the bucket
-                near_box = np.broadcast_to(np.isin(spheres.boxes, spheres.owner[spheres.digs]), keep.shape)
+                near_box = np.broadcast_to(np.isin(lattice.boxes, lattice.owner[lattice.digs]), keep.shape)
             else:
-                near_box = distance(centres) - spheres.reach - keep - self.buffer < self.activation
-            configs, samples = np.nonzero(near_box[:, spheres.slot])  # (M,) each: the samples worth a look
+                near_box = distance(centres) - lattice.reach - keep - self.buffer < self.activation
+            configs, samples = np.nonzero(near_box[:, lattice.slot])  # (M,) each: the samples worth a look
             if configs.size == 0:
                 continue
-            points = spheres.points(frames, configs, samples)
-            c = distance(points) - spheres.radius[samples] - keep[configs, spheres.slot[samples]] - self.buffer
-            table = np.full((k, len(spheres.owner)), np.inf)
+            points = lattice.points(frames, configs, samples)
+            c = distance(points) - lattice.slack - keep[configs, lattice.slot[samples]] - self.buffer
+            table = np.full((k, len(lattice.owner)), np.inf)
             table[configs, samples] = c
             worst = np.argmin(table, axis=1)
             clearance[:, i] = table[np.arange(k), worst]
             near = np.flatnonzero(clearance[:, i] < self.activation)
             if near.size == 0:
                 continue
-            g = self._gradient(distance, q[near], spheres.points(frames, near, worst[near]), worst[near])
+            g = self._gradient(distance, q[near], lattice.points(frames, near, worst[near]), worst[near])
             gradient[near, i] = g
             lower[near, i] = np.einsum("kj,kj->k", g, q[near]) - clearance[near, i]
         return ZoneRowData(knots, gradient, lower, clearance)
@@ -188,9 +188,9 @@ class ZoneRows:
         perturbed = q[None, :, :] + np.eye(4)[:, None, :] * JOINT_STEP  # (4, K, 4)
         frames = self.machine.link_transforms(perturbed.reshape(-1, 4), self.base)
         configs = np.arange(4 * len(q))
-        moved = self.spheres.points(frames, configs, np.tile(samples, 4)).reshape(4, len(q), 3)
+        moved = self.lattice.points(frames, configs, np.tile(samples, 4)).reshape(4, len(q), 3)
         motion = (moved - points[None]) / JOINT_STEP  # dp/dq_j
         return np.einsum("ki,jki->kj", normal, motion)
 
 
-__all__ = ["PartSpheres", "ZoneRowData", "ZoneRows", "zone_knots"]
+__all__ = ["PartLattice", "ZoneRowData", "ZoneRows", "zone_knots"]
