@@ -24,6 +24,7 @@ from typing import Any
 
 from earthcut.model.cli_types import finite, whole
 from .calibrate_cli import add_calibrate_parser
+from .operator_parsers import add_operator_parsers
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_NOT_RUNNABLE, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
@@ -161,10 +162,6 @@ def _parser() -> argparse.ArgumentParser:
                    help="print one JSON object {initial_cost, final_cost, iterations, time_s}")
 
     add_calibrate_parser(sub)
-    # here, not at the top: the operator station's module imports numpy, which reads OPENBLAS_NUM_THREADS once,
-    # when imported; main() sets it first (one BLAS thread: no thread start-up for a command that only checks)
-    from .operator_cli import add_operator_parsers  # noqa: PLC0415
-
     add_operator_parsers(sub)
 
     p = sub.add_parser("urdf", help="print the URDF of a machine file")
@@ -226,7 +223,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_stop(args: argparse.Namespace) -> int:
-    from .operator_cli import cmd_stop  # noqa: PLC0415 - see _parser: numpy after OPENBLAS_NUM_THREADS
+    from .operator_cli import cmd_stop  # noqa: PLC0415 - numpy (through the station) after OPENBLAS_NUM_THREADS
 
     return cmd_stop(args)
 
@@ -257,7 +254,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     from .mission import load_mission
     from .mission.runtime import cut_volume
-    from .tree import build_tree
+    from .tree.build import unbuilt_leaves
 
     status = EXIT_OK
     for path in args.missions:
@@ -268,11 +265,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             status = EXIT_INVALID
             continue
         print_messages(mission.warnings)
-        built = build_tree(mission.tree, mission.context())
+        unbuilt = unbuilt_leaves(mission.tree)
         volume = cut_volume(mission)
         bases = len(mission.spec.base_locations)
         tree = "default tree" if mission.tree_is_default else "tree from the file"
-        unbuilt = f", {len(built.unbuilt)} leaves not built yet" if built.unbuilt else ""
+        not_built = f", {len(unbuilt)} leaves not built yet" if unbuilt else ""
         finish = ""
         if mission.finishable is not None:
             shares = ", ".join(f"{100 * share:.0f} %" for share in mission.finishable.shares())
@@ -280,7 +277,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         loads = max(int(round(volume / mission.machine.bucket_capacity)), 1 if volume > 0 else 0)
         print(f"{path}: ok: mission {mission.name!r}, {bases} base location{'s' if bases != 1 else ''}, "
               f"cut {volume:.1f} m^3 (~{loads} bucket load{'s' if loads != 1 else ''}){finish}, "
-              f"{tree}{unbuilt}")
+              f"{tree}{not_built}")
     return status
 
 

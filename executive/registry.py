@@ -172,6 +172,18 @@ class _DistributionNames:
         return known[1]
 
 
+def _installed(groups: set[str]) -> dict[str, list[metadata.EntryPoint]]:
+    """The installed distributions' entry points in ``groups``, by group, in ``sys.path`` order (a name installed
+    twice: the first wins, below). One pass over them: one ``select`` per group matched every installed entry point
+    twelve times over, a third of the registry's start-up."""
+    found: dict[str, list[metadata.EntryPoint]] = {}
+    for dist in metadata.distributions():
+        for point in dist.entry_points:
+            if point.group in groups:
+                found.setdefault(point.group, []).append(point)
+    return found
+
+
 class Registry:
     """The members of every family by name (entry points, plus any added in code)."""
 
@@ -181,16 +193,16 @@ class Registry:
             self._discover()
 
     def _discover(self) -> None:
-        installed = metadata.entry_points()  # one scan of the installed distributions, not one per group
+        installed = _installed({*GROUPS.values(), *CONFIG_GROUPS.values()})
         names = _DistributionNames()
         for family, group in GROUPS.items():
-            for point in installed.select(group=group):
+            for point in installed.get(group, ()):
                 if point.name in self._entries[family]:
                     continue  # first installed wins; a duplicate would be ambiguous anyway
                 self._entries[family][point.name] = Entry(
                     family, point.name, point.value, names.of(point), point.load)
         for family, group in CONFIG_GROUPS.items():
-            for point in installed.select(group=group):
+            for point in installed.get(group, ()):
                 entry = self._entries[family].get(point.name)
                 if entry is None or entry.config_loader is not None:
                     continue  # a config without its member names nothing; the first installed wins

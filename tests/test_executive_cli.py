@@ -216,6 +216,12 @@ tree:
 """
 
 
+def test_validate_counts_the_unbuilt_leaves(capsys, fakes, tmp_path):
+    rc, stdout, err = run_cli(capsys, "validate", str(mission_with_tree(tmp_path, UNBUILT_TREE)))
+    assert rc == 0, err
+    assert stdout.rstrip().endswith("tree from the file, 1 leaves not built yet")
+
+
 def test_run_refuses_unbuilt_leaves_and_says_so(capsys, fakes, tmp_path):
     out = tmp_path / "run"
     rc, stdout, err = run_cli(capsys, "run", str(mission_with_tree(tmp_path, UNBUILT_TREE)), "--out", str(out))

@@ -19,6 +19,7 @@ from earthcut.behaviours.leaf import Unbuilt
 from earthcut.executive.mission import load_mission
 from earthcut.executive.registry import using
 from earthcut.executive.tree import build_tree, describe, parse_tree, tree_document, tree_yaml
+from earthcut.executive.tree.build import unbuilt_leaves
 from earthcut.executive.tree.render import dot_tree, text_tree
 from earthcut.model.yamlfile import ConfigError, format_path, parse_yaml
 
@@ -120,6 +121,25 @@ def test_unbuilt_leaves_say_where_they_are_written(registry):
     built = build(EVERY_KIND, registry)
     [survey] = [u for u in built.unbuilt if u.kind == "Survey"]
     assert survey.where == "tree.yaml:32:17" and survey.issue == "a survey issue (test)"
+
+
+def test_the_tree_package_exports_each_name_from_its_module_when_first_read():
+    import earthcut.executive.tree as package
+    from earthcut.executive.tree import _MODULE_OF
+
+    assert sorted(_MODULE_OF) == sorted(package.__all__)
+    for name, module in _MODULE_OF.items():
+        assert getattr(package, name).__module__ == f"earthcut.executive.tree.{module}"
+    with pytest.raises(AttributeError):
+        package.no_such_name  # noqa: B018
+
+
+def test_the_unbuilt_leaves_are_found_without_building_the_tree(registry):
+    """``earthcut validate`` counts them from the parsed tree: the same list, in the same order, as a build gives."""
+    spec = parse(EVERY_KIND, registry)
+    found = unbuilt_leaves(spec, registry)
+    assert [(u.kind, u.where) for u in found] == [("Survey", "tree.yaml:32:17")]
+    assert found == build_tree(spec, None, registry).unbuilt
 
 
 def test_an_unbuilt_leaf_fails_on_its_first_tick_and_says_why(registry):

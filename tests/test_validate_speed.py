@@ -54,6 +54,15 @@ def test_validate_reads_one_blas_thread_and_still_answers():
     assert found["rc"] == 0 and ": ok: mission 'quick'" in found["out"] and found["blas"] == "1"
 
 
+def test_the_start_up_bench_times_each_command_beside_the_libraries():
+    from earthcut.bench.cli import COMMANDS, measure
+
+    figures = measure(1)
+    assert set(figures) == {f"cli.{name}_ms{p99}" for name in COMMANDS for p99 in ("", "_p99")} | {
+        "cli.validate_over_libraries", "cli.tree_over_libraries"}
+    assert figures["cli.validate_ms"] > figures["cli.libraries_ms"] > figures["cli.python_ms"] > 0
+
+
 # ----------------------------------------------------------------------------- workspace and reach, to the bit
 
 

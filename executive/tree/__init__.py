@@ -1,16 +1,51 @@
 """The task tree: YAML and BehaviorTree.CPP XML formats, default excavation tree, builder, wiring check,
-serialisation, display, stop."""
+serialisation, display, stop.
 
-from .build import BuiltTree, UnbuiltLeaf, build_tree
-from .default import default_tree_document
-from .parse import parse_tree
-from .serialise import describe, tree_document, tree_yaml
-from .spec import NodeSpec
-from .stop import stop_tree
-from .wiring import check_wiring
-from .xml_read import parse_xml_tree, read_xml_tree
-from .xml_write import tree_xml
+Each name is imported from its submodule when first read (PEP 562): checking a mission with a
+YAML tree (``earthcut validate``) then imports neither the XML reader nor the writer.
+"""
 
-__all__ = ["BuiltTree", "NodeSpec", "UnbuiltLeaf", "build_tree", "default_tree_document", "describe",
-           "parse_tree", "stop_tree", "tree_document", "tree_yaml", "check_wiring", "parse_xml_tree", "read_xml_tree",
-           "tree_xml"]
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: exported name -> the submodule that defines it
+_MODULE_OF = {
+    "BuiltTree": "build", "UnbuiltLeaf": "build", "build_tree": "build",
+    "default_tree_document": "default",
+    "parse_tree": "parse",
+    "describe": "serialise", "tree_document": "serialise", "tree_yaml": "serialise",
+    "NodeSpec": "spec",
+    "stop_tree": "stop",
+    "check_wiring": "wiring",
+    "parse_xml_tree": "xml_read", "read_xml_tree": "xml_read",
+    "tree_xml": "xml_write",
+}
+
+__all__ = ["BuiltTree", "NodeSpec", "UnbuiltLeaf", "build_tree", "check_wiring", "default_tree_document", "describe",
+           "parse_tree", "parse_xml_tree", "read_xml_tree", "stop_tree", "tree_document", "tree_xml", "tree_yaml"]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
+    globals()[name] = value  # read from the module from now on
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
+
+if TYPE_CHECKING:
+    from .build import BuiltTree, UnbuiltLeaf, build_tree
+    from .default import default_tree_document
+    from .parse import parse_tree
+    from .serialise import describe, tree_document, tree_yaml
+    from .spec import NodeSpec
+    from .stop import stop_tree
+    from .wiring import check_wiring
+    from .xml_read import parse_xml_tree, read_xml_tree
+    from .xml_write import tree_xml

@@ -68,6 +68,18 @@ def build_tree(spec: NodeSpec, context: MissionContext | None = None, registry: 
     return built
 
 
+def unbuilt_leaves(spec: NodeSpec, registry: Registry | None = None) -> list[UnbuiltLeaf]:
+    """The leaves of ``spec`` not built yet, in the order :func:`build_tree` lists them, without building the tree
+    (``earthcut validate`` says how many; constructing every behaviour is a run's work)."""
+    registry = registry or default_registry()
+    leaves = ((node, registry.load("behaviours", node.kind)) for node in spec.walk() if node.kind not in NODE_TYPES)
+    return [_unbuilt(node, cls) for node, cls in leaves if not cls.built()]
+
+
+def _unbuilt(spec: NodeSpec, cls: type[Leaf]) -> UnbuiltLeaf:
+    return UnbuiltLeaf(spec.kind, spec.name, cls.issue or "", spec.where)
+
+
 def _build(spec: NodeSpec, context: MissionContext, registry: Registry, built: BuiltTree) -> Behaviour:
     if spec.kind in NODE_TYPES:
         conditions = [_build(c, context, registry, built) for c in spec.conditions]
@@ -80,6 +92,6 @@ def _build(spec: NodeSpec, context: MissionContext, registry: Registry, built: B
                    kind=spec.kind)
         built.leaves.append(node)
         if not cls.built():
-            built.unbuilt.append(UnbuiltLeaf(spec.kind, spec.name, cls.issue or "", spec.where))
+            built.unbuilt.append(_unbuilt(spec, cls))
     node.earthcut_subtree = spec.subtree
     return node

@@ -6,9 +6,6 @@ from pathlib import Path
 
 from earthcut.model.yamlfile import ConfigError, LocatedData
 
-from .xml_read import xml_tree_source
-from .xml_source import read_xml
-
 
 def tree_file(located: LocatedData) -> Path | None:
     """The XML file the mission ``located`` holds names as its tree (relative to the mission file), if any."""
@@ -28,4 +25,7 @@ def tree_source(located: LocatedData) -> LocatedData:
         return located
     if not path.is_file():
         raise ConfigError([located.locate(("tree", "file"), message=f"tree file not found: {path}")])
+    from .xml_read import xml_tree_source  # noqa: PLC0415 - the XML reader only for a mission that names a file
+    from .xml_source import read_xml  # noqa: PLC0415
+
     return xml_tree_source(read_xml(path), str(path))

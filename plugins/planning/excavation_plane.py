@@ -12,12 +12,18 @@ radius ``r`` from the swing axis, heights ``z`` above track bottom:
 
 "Across the bucket width" is the middle 90 % of it (:data:`LANE_FRACTION`): the lane a
 pass cuts, without the walls an earlier pass in the same plane left standing.
+
+A *stack* of planes (several swing angles of one base pose, :func:`target_plane` with an
+array of swings) holds the same fields with a leading axis of planes: ``swing`` (k,), the
+lines (k, n); the bins ``r`` are shared. It answers a question about many planes in one
+pass of numpy instead of a call per plane; :func:`interp_rows` evaluates its lines exactly
+as :func:`numpy.interp` does each plane's.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -54,12 +60,47 @@ def known_heights(current: HeightMap) -> NDArray[np.float64]:
     return h
 
 
+def interp_rows(x: ArrayLike, xp: FloatArray, fp: FloatArray) -> FloatArray:
+    """``np.interp(x[k], xp, fp[k])`` for every row ``k`` of the lines ``fp`` (k, n), to the bit, in one pass.
+
+    ``x`` has the rows as its leading axis (or one row for all: the bins are then found once). The arithmetic
+    is numpy's own (its C loop, without fused multiply-adds): the bin ``j`` with ``xp[j] <= x < xp[j + 1]``,
+    ``slope * (x - xp[j]) + fp[j]``, from the other end of the bin where that is NaN (and ``fp[j]`` where both
+    ends are the same infinity); ``fp[j]`` on a knot, the end values at and beyond the ends, NaN at NaN.
+    Worked in place where it can: a stack's arrays are large enough for each new one to cost page faults.
+    """
+    x = np.asarray(x, dtype=float)
+    flat = np.ascontiguousarray(fp, dtype=float).reshape(-1)
+    last = len(xp) - 1
+    j = np.searchsorted(xp, x, side="right") - 1
+    lo = np.clip(j, 0, last - 1)
+    x0, x1 = xp[lo], xp[lo + 1]
+    start = np.arange(0, flat.size, len(xp)).reshape((-1,) + (1,) * (x.ndim - 1))
+    at = lo + start
+    f0 = flat.take(at)
+    at += 1
+    f1 = flat.take(at)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        slope = np.subtract(f1, f0)
+        slope /= x1 - x0
+        value = slope * (x - x0)
+        value += f0
+        bad = np.isnan(value)
+        if bad.any():
+            np.copyto(value, slope * (x - x1) + f1, where=bad)
+            np.copyto(value, f0, where=np.isnan(value) & (f0 == f1))
+    for where, fill in ((x == x0, f0), (j >= last, flat[start + last]), (j < 0, flat[start]), (np.isnan(x), x)):
+        if where.any():
+            np.copyto(value, fill, where=where)
+    return value
+
+
 @dataclass(frozen=True)
 class ExcavationPlane:
-    """The three lines of one excavation plane, binned along the radius."""
+    """The three lines of one excavation plane, binned along the radius (or of a stack of planes, see the module)."""
 
     base: BasePose
-    swing: float  #: [rad] cabin angle relative to the crawler
+    swing: float | FloatArray  #: [rad] cabin angle relative to the crawler ((k,) for a stack)
     r: FloatArray  #: (n,) bin centres [m]
     dr: float
     current: FloatArray  #: (n,) mean current height across the bucket width [m above track bottom]
@@ -76,12 +117,25 @@ class ExcavationPlane:
         return self.base.yaw + self.swing
 
     @property
+    def stacked(self) -> bool:
+        """Whether this is a stack of planes (see the module)."""
+        return np.ndim(self.target) > 1
+
+    @property
     def edges(self) -> FloatArray:
         return np.arange(len(self.r) + 1) * self.dr
 
     def at(self, line: FloatArray, r: ArrayLike) -> FloatArray:
-        """A line evaluated at radii ``r`` (linear between bin centres)."""
+        """A line evaluated at radii ``r`` (linear between bin centres); for a stack, ``r`` has the planes as its
+        leading axis (:func:`interp_rows`)."""
+        if np.ndim(line) > 1:
+            return interp_rows(r, self.r, line)
         return np.interp(r, self.r, line)
+
+    def take(self, rows: ArrayLike) -> ExcavationPlane:
+        """The planes ``rows`` of a stack (as often as listed), a stack again."""
+        return replace(self, swing=self.swing[rows], current=self.current[rows], current_max=self.current_max[rows],
+                       target=self.target[rows], threshold=self.threshold[rows], known=self.known[rows])
 
     def bin_of(self, r: ArrayLike) -> NDArray[np.intp]:
         return np.clip(np.floor(np.asarray(r, dtype=float) / self.dr).astype(np.intp), 0, len(self.r) - 1)
@@ -101,14 +155,15 @@ class ExcavationPlane:
         return float(gap.sum() * self.dr)
 
 
-def plane_points(base: BasePose, swing: float, width: float, dr: float, length: float, lateral_samples: int,
+def plane_points(base: BasePose, swing: ArrayLike, width: float, dr: float, length: float, lateral_samples: int,
                  arm_offset: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Bin centres ``r`` (n,), lateral offsets (m,) across the lane, and the site ``x``, ``y`` (n, m) of the samples."""
+    """Bin centres ``r`` (n,), lateral offsets (m,) across the lane, and the site ``x``, ``y`` (n, m) of the samples
+    (``swing.shape + (n, m)`` for an array of swings, a stack of planes)."""
     n = int(np.ceil(length / dr))
     r = (np.arange(n) + 0.5) * dr
     half = LANE_FRACTION * width / 2.0
     lateral = np.linspace(-half, half, lateral_samples) if lateral_samples > 1 else np.zeros(1)
-    heading = base.yaw + swing
+    heading = base.yaw + np.asarray(swing, dtype=float)[..., None, None]
     c, s = np.cos(heading), np.sin(heading)
     y = lateral[None, :] + arm_offset
     return r, lateral, base.x + c * r[:, None] - s * y, base.y + s * r[:, None] + c * y
@@ -156,18 +211,20 @@ def sample_plane(current: HeightMap, target: HeightFunction, base: BasePose, swi
                            arm_offset=arm_offset)
 
 
-def target_plane(target: HeightFunction, base: BasePose, swing: float, width: float, threshold: float,
+def target_plane(target: HeightFunction, base: BasePose, swing: ArrayLike, width: float, threshold: float,
                  dr: float = 0.04, length: float = 13.0, lateral_samples: int = 5,
                  arm_offset: float = 0.0) -> ExcavationPlane:
     """The plane at ``swing`` on the target alone, the ground as normal digging leaves it: ``threshold`` above.
 
-    For questions asked before any ground is known (what can be finished from a base location).
+    For questions asked before any ground is known (what can be finished from a base location). An array of
+    swings (k,) gives a stack of planes, the target evaluated once for all.
     """
     r, lateral, x_site, y_site = plane_points(base, swing, width, dr, length, lateral_samples, arm_offset)
     tgt = np.broadcast_to(np.asarray(target(x_site, y_site), dtype=float), x_site.shape) - base.z
-    top = np.max(tgt, axis=1)
+    top = np.max(tgt, axis=-1)
     ground = top + threshold
-    return ExcavationPlane(base=base, swing=float(swing), r=r, dr=dr, current=ground, current_max=ground,
+    swing = float(swing) if np.ndim(swing) == 0 else np.asarray(swing, dtype=float)
+    return ExcavationPlane(base=base, swing=swing, r=r, dr=dr, current=ground, current_max=ground,
                            target=top, threshold=ground, known=np.isfinite(top), lateral=lateral,
                            arm_offset=arm_offset)
 

@@ -23,6 +23,9 @@ Smooth targets are unchanged.
 The average is evaluated continuously (the target interpolated between bin centres), so
 its slope changes smoothly through a kink and knots placed closer than a bin there
 (:func:`bend_radii`) turn the bucket a little at a time.
+
+For a stack of planes (:mod:`.excavation_plane`) the line is worked out at chosen bins of
+all of them at once, each bin as its plane alone would have it.
 """
 
 from __future__ import annotations
@@ -43,11 +46,36 @@ def half_width(offset: float, plane: ExcavationPlane) -> float:
     return max(4.0 * offset, plane.dr)
 
 
-def _mean(plane: ExcavationPlane, r: FloatArray, h: float | FloatArray) -> FloatArray:
+def _samples(plane: ExcavationPlane, widest: ArrayLike) -> NDArray[np.intp]:
+    """Sub-samples each side of a window whose half width is at most ``widest`` [m] (one count per plane of a stack).
+
+    A width that is not finite (the target undefined somewhere in the plane) has no count: ``ValueError``.
+    """
+    count = np.ceil(np.asarray(widest, dtype=float) / plane.dr * _SAMPLES_PER_BIN)
+    if not np.isfinite(count).all():
+        raise ValueError("no grading window where the target line is not finite (NaN or infinite) in the plane")
+    return np.maximum(count, 1.0).astype(np.intp)
+
+
+def _widest(plane: ExcavationPlane, h: FloatArray) -> FloatArray:
+    """The widest of the half widths ``h`` (radii of a plane; per plane of a stack, ``h`` with the planes leading)."""
+    return np.max(h, axis=tuple(range(1, np.ndim(h)))) if plane.stacked else np.max(h)
+
+
+def _mean(plane: ExcavationPlane, r: FloatArray, h: float | FloatArray,
+          n: ArrayLike | None = None) -> FloatArray:
     """Moving average of the target over ``[r - h, r + h]`` (the target interpolated between bins; ``h`` one
-    width or one per radius)."""
-    n = max(int(np.ceil(float(np.max(h)) / plane.dr * _SAMPLES_PER_BIN)), 1)
-    u = np.linspace(-1.0, 1.0, 2 * n + 1) * np.asarray(h, dtype=float)[..., None]
+    width or one per radius), ``n`` sub-samples each side: by default enough for the widest ``h``; for a stack one
+    count per plane (planes of each count averaged together: a loop over the distinct counts, one or two)."""
+    n = _samples(plane, np.max(h)) if n is None else np.asarray(n)
+    if n.ndim and n.size and (n != n.flat[0]).any():
+        r, h = np.broadcast_arrays(r, np.asarray(h, dtype=float))
+        out = np.empty(r.shape)
+        for count in np.unique(n):
+            rows = np.flatnonzero(n == count)
+            out[rows] = _mean(plane.take(rows), r[rows], h[rows], count)
+        return out
+    u = np.linspace(-1.0, 1.0, 2 * int(n.flat[0] if n.size else 1) + 1) * np.asarray(h, dtype=float)[..., None]
     return plane.at(plane.target, r[..., None] + u).mean(axis=-1)
 
 
@@ -72,36 +100,72 @@ def toe_width(plane: ExcavationPlane, r: FloatArray, toe: float) -> FloatArray:
     return np.minimum(toe, 4.0 * TOE_SAG / np.maximum(rise, 1e-9))
 
 
-def _heights(plane: ExcavationPlane, offset: float, r: FloatArray, toe: float = 0.0) -> FloatArray:
+def _holding(plane: ExcavationPlane, bins: NDArray[np.intp]) -> tuple[ExcavationPlane, NDArray[np.intp]]:
+    """The planes of a stack that hold some of the (flat) ``bins``, and the bins numbered in them; a plane as it is.
+
+    The others are left out of the work, and out of the toe window's sample count (a plane off the target's
+    surface, all NaN, holds no bin that is worked)."""
+    if not plane.stacked:
+        return plane, bins
+    n = len(plane.r)
+    planes, rows = np.unique(bins // n, return_inverse=True)
+    return plane.take(planes), rows * n + bins % n
+
+
+def _selected(plane: ExcavationPlane, r: FloatArray, bins: NDArray[np.intp] | None
+              ) -> tuple[ExcavationPlane, FloatArray, tuple[NDArray[np.intp], ...] | None]:
+    """The planes and radii of the (flat) ``bins`` of the lines — for a stack one plane per bin — and their index
+    into the lines; the plane and all of ``r`` when ``bins`` is None."""
+    if bins is None:
+        return plane, r, None
+    index = np.unravel_index(bins, np.shape(plane.target))
+    return (plane.take(index[0]) if plane.stacked else plane), np.broadcast_to(r, np.shape(plane.target))[index], index
+
+
+def _heights(plane: ExcavationPlane, offset: float, r: FloatArray, toe: float = 0.0,
+             bins: NDArray[np.intp] | None = None) -> FloatArray:
     """The rounded target plus ``offset`` at radii ``r``, never below the target.
 
     Of the averages over the full and over half the window, the lower: at a convex kink
     (a crest) that is the wide one, at a concave kink (a toe) the narrow one, which fills
     the corner half as much. With ``toe`` > 0, concave kinks are rounded over that half
     width instead (the higher of the two averages there; at a crest the wider average is
-    the lower one and changes nothing).
+    the lower one and changes nothing). ``bins``: only at these (flat) bins of the lines, ``r``
+    being their radii, as over all of them (the toe window's sample count is the one over the plane).
     """
     h = half_width(offset, plane)
-    mean = np.minimum(_mean(plane, r, h), _mean(plane, r, 0.5 * h))
+    sel, at, index = _selected(plane, r, bins)
+    mean = np.minimum(_mean(sel, at, h), _mean(sel, at, 0.5 * h))
     if toe > 0.5 * h:
-        mean = np.maximum(mean, _mean(plane, r, np.maximum(toe_width(plane, r, toe), 0.5 * h)))
-    return np.maximum(mean + offset, plane.at(plane.target, r))
+        width = np.maximum(toe_width(plane, r, toe), 0.5 * h)
+        n = _samples(plane, _widest(plane, width))
+        if index is not None:
+            width, n = width[index], (n[index[0]] if plane.stacked else n)
+        mean = np.maximum(mean, _mean(sel, at, width, n))
+    return np.maximum(mean + offset, sel.at(sel.target, at))
 
 
 def grading_line(plane: ExcavationPlane, offset: float, r: ArrayLike | None = None,
-                 toe: float = 0.0) -> tuple[FloatArray, FloatArray]:
+                 toe: float = 0.0, bins: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
     """Heights of the grading line and the travel direction toward the cabin along it.
 
-    At radii ``r`` (default: the bin centres); ``toe``: half width [m] concave kinks are
+    At radii ``r`` (default: the bin centres; for a stack of planes, radii with the planes, or
+    one row for all, as their leading axis); ``toe``: half width [m] concave kinks are
     rounded over (see :func:`toe_rounding`; 0: the grading offsets' half window). Returns ``(z, travel)``: ``z`` the rounded
     target plus ``offset``, never below the target; ``travel`` the absolute angle [rad]
     of motion toward the cabin along the line (from the line itself, a central
     difference a few millimetres wide, so that it is the direction the tip really moves).
+    ``bins`` (instead of ``r``): only at these bins (flat indices into ``(planes, bins)`` for a
+    stack), the same values as the whole line has there, for a caller that needs a few bins of many planes.
     """
-    r = plane.r if r is None else np.asarray(r, dtype=float)
+    if bins is not None:
+        if r is not None:
+            raise ValueError("grading_line: bins are bins of the plane's own radii; give r or bins, not both")
+        plane, bins = _holding(plane, np.asarray(bins, dtype=np.intp))
+    r = (plane.r[None, :] if plane.stacked else plane.r) if r is None else np.asarray(r, dtype=float)
     eps = plane.dr / (2 * _SAMPLES_PER_BIN)
-    z = _heights(plane, offset, r, toe)
-    slope = (_heights(plane, offset, r + eps, toe) - _heights(plane, offset, r - eps, toe)) / (2.0 * eps)
+    z = _heights(plane, offset, r, toe, bins)
+    slope = (_heights(plane, offset, r + eps, toe, bins) - _heights(plane, offset, r - eps, toe, bins)) / (2.0 * eps)
     return z, np.arctan2(-slope, -np.ones_like(slope))
 
 

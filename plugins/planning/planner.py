@@ -194,22 +194,25 @@ class ExcavationPlanner(PlanningPlugin):
 
     def finishable(self, target: TargetLike, base: BasePose, points: ArrayLike) -> NDArray[np.bool_]:
         """Per site point: a tip-grading pose stands on the target there from ``base`` (the grading interval's test,
-        :func:`.profile_selection.work_mask`, in the plane through the point, every ``FINISH_STEP`` of swing)."""
+        :func:`.profile_selection.work_mask`, in the plane through the point, every ``FINISH_STEP`` of swing).
+
+        All the planes at once, as one stack, and only at the bins that hold a point: the answer of a call per
+        plane over all its bins, for a fraction of the time (``earthcut validate`` asks it per base location).
+        """
         c = self.config
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         d = points - np.array([base.x, base.y])
         radius = np.hypot(d[:, 0], d[:, 1])
         swing = np.round(wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - base.yaw) / FINISH_STEP) * FINISH_STEP
-        out = np.zeros(len(points), dtype=bool)
-        function = height_function(target)
-        for value in np.unique(swing):
-            plane = target_plane(function, base, float(value), self.arm.width, c.grading_threshold, c.plane_step,
-                                 c.plane_length, c.lateral_samples, self.machine.spec.arm_offset)
-            mask = work_mask(plane, self.reach, self.r_near, c.r_max, c.reach_margin, self.arm, c.grading_angles,
-                             (c.grading_threshold, c.entry_angle), c.grading_offset, c.toe_rounding)
-            here = swing == value
-            out[here] = mask[plane.bin_of(radius[here])] & (radius[here] <= plane.r[-1])
-        return out
+        values, which = np.unique(swing, return_inverse=True)
+        planes = target_plane(height_function(target), base, values, self.arm.width, c.grading_threshold,
+                              c.plane_step, c.plane_length, c.lateral_samples, self.machine.spec.arm_offset)
+        bins = planes.bin_of(radius)
+        asked = np.zeros(np.shape(planes.target), dtype=bool)
+        asked[which, bins] = True
+        mask = work_mask(planes, self.reach, self.r_near, c.r_max, c.reach_margin, self.arm, c.grading_angles,
+                         (c.grading_threshold, c.entry_angle), c.grading_offset, c.toe_rounding, only=asked)
+        return mask[which, bins] & (radius <= planes.r[-1])
 
     def stretch_cut(self, plane: ExcavationPlane, attacks: Sequence[tuple[float, float]],
                     r_near: float) -> ProfileAttempt:

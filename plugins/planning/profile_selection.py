@@ -47,7 +47,8 @@ MAX_STRETCHES = 3
 
 def work_mask(plane: ExcavationPlane, reach: ReachTable, r_near: float, r_max: float | None,
               margin: float, arm: ArmModel | None = None, grading_angles: tuple[float, ...] = (),
-              ramp: tuple[float, float] = (0.0, 0.0), offset: float = 0.0, toe: float = 0.0) -> np.ndarray:
+              ramp: tuple[float, float] = (0.0, 0.0), offset: float = 0.0, toe: float = 0.0,
+              only: np.ndarray | None = None) -> np.ndarray:
     """Bins of the plane that can be worked from this base, between ``r_near`` and ``r_max``.
 
     The target point must be within reach, and — since tip grading finishes the surface —
@@ -56,26 +57,40 @@ def work_mask(plane: ExcavationPlane, reach: ReachTable, r_near: float, r_max: f
     pass enters from ground that high above the target down a ramp at that angle to the
     line, so the ramp's start must be reachable in the same pose too. The tip stands on the
     grading line (:mod:`.grading_line`, ``offset`` above the target, concave kinks rounded over ``toe``).
+    For a stack of planes, one row of bins per plane; ``only``: the bins asked about (the others come
+    back False), so that a caller asking about a few bins does not pay for the grading poses of the rest.
     """
     far = reach.limits(plane.target)[1] - margin
     mask = (plane.r >= r_near) & np.isfinite(far) & (plane.r <= np.nan_to_num(far, nan=-1.0))
     if r_max is not None:
         mask &= plane.r <= r_max
+    if only is not None:
+        mask &= only
     if arm is not None and grading_angles and mask.any():
         bins = np.flatnonzero(mask)
-        line, travel = grading_line(plane, offset, toe=toe)
-        alpha = np.asarray(grading_angles, dtype=float)
-        phi = arm.bucket_angle_for(travel[bins][:, None], alpha[None, :])
-        r = np.broadcast_to(plane.r[bins][:, None], phi.shape)
-        z = np.broadcast_to(line[bins][:, None], phi.shape)
-        kin = arm.machine.kinematics
-        ok = kin.ik(r, z, phi, plane.swing).ok
-        height, angle = ramp
-        if height > 0.0 and angle > 0.0:
-            r0, z0 = ramp_start(r, z, incline(travel[bins])[:, None], height, angle)
-            ok &= kin.ik(r0, z0, phi, plane.swing).ok
-        mask[bins[~ok.any(axis=1)]] = False
+        mask.flat[bins] = _grading_pose_stands(plane, bins, arm, grading_angles, ramp, offset, toe)
     return mask
+
+
+def _grading_pose_stands(plane: ExcavationPlane, bins: np.ndarray, arm: ArmModel, grading_angles: tuple[float, ...],
+                         ramp: tuple[float, float], offset: float, toe: float) -> np.ndarray:
+    """Per bin (flat indices into the plane's lines): whether the tip stands on the grading line there in one of
+    the grading poses, with the entry ramp's start reachable in the same pose (see :func:`work_mask`); one
+    inverse-kinematics call over all bins and angles (two with the ramp)."""
+    line, travel = grading_line(plane, offset, toe=toe, bins=bins)
+    index = np.unravel_index(bins, np.shape(plane.target))
+    alpha = np.asarray(grading_angles, dtype=float)
+    phi = arm.bucket_angle_for(travel[:, None], alpha[None, :])
+    r = np.broadcast_to(plane.r[index[-1]][:, None], phi.shape)
+    z = np.broadcast_to(line[:, None], phi.shape)
+    swing = np.asarray(plane.swing)[index[:-1]][..., None]
+    kin = arm.machine.kinematics
+    ok = kin.ik(r, z, phi, swing).ok
+    height, angle = ramp
+    if height > 0.0 and angle > 0.0:
+        r0, z0 = ramp_start(r, z, incline(travel)[:, None], height, angle)
+        ok &= kin.ik(r0, z0, phi, swing).ok
+    return ok.any(axis=1)
 
 
 def _longest_run(mask: np.ndarray) -> np.ndarray:
