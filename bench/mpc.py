@@ -25,10 +25,10 @@ tick and solved by Clarabel), runs the first ``CVXPY_TICKS`` ticks of the same c
 ``osqp`` plugin's on those same ticks in the same run.
 
 The site's zones (the MPC's zone rows): ``swing_across`` over ``pit_below_bucket`` 3.3 m down, its
-reference 1.2 m inside the pit's stopping margin, run by ``osqp`` told the zone and not:
-``mpc.zones.<kept|plain>_step_median_ms`` / ``_step_p99_ms`` and ``_workspace_shortfall_m``, the least
-distance beyond the stopping margin any body box keeps from the pit after the first 0.5 s (what
-``WithinWorkspace?`` tests each tick; negative: it would stop the machine).
+reference 1.2 m inside the pit's stopping margin, run by ``osqp`` told the zone and not, and by ``ilqr_al``
+told it: ``mpc.zones.<kept|plain|ilqr_kept>_step_median_ms`` / ``_step_p99_ms`` and
+``_workspace_shortfall_m``, the least distance beyond the stopping margin any body box keeps from the pit
+after the first 0.5 s (what ``WithinWorkspace?`` tests each tick; negative: it would stop the machine).
 """
 
 from __future__ import annotations
@@ -178,14 +178,15 @@ def workspace_shortfall(machine: Machine, zones: SiteZones, q: np.ndarray) -> fl
 
 
 def zone_figures(machine: Machine) -> dict[str, float]:
-    """``swing_across`` over the pit with and without the zone rows (module docstring)."""
+    """``swing_across`` over the pit with and without the zone rows, ``osqp`` and ``ilqr_al`` (module docstring)."""
     reference, zones, load = scenarios.swing_across(machine), scenarios.pit_below_bucket(machine, 3.3), \
         scenarios.light_load()
     steps = int(reference.duration / 0.1)
-    kept_mpc = OsqpMpc(machine)
+    kept_mpc, ilqr_kept = OsqpMpc(machine), IlqrAlMpc(machine)
     kept_mpc.keep_out(zones, None)
+    ilqr_kept.keep_out(zones, None)
     figures = {}
-    for name, controller in (("kept", kept_mpc), ("plain", OsqpMpc(machine))):
+    for name, controller in (("kept", kept_mpc), ("plain", OsqpMpc(machine)), ("ilqr_kept", ilqr_kept)):
         log = closed_loop(controller, reference, load, steps)
         figures[f"mpc.zones.{name}_step_median_ms"] = float(np.median(log.step_ms))
         figures[f"mpc.zones.{name}_step_p99_ms"] = float(np.percentile(log.step_ms, 99))

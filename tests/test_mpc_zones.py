@@ -1,5 +1,5 @@
 """The MPC keeps the site's zones: soft linearised rows (plugins/mpc/zone_rows.py) in the ``osqp`` QP and the ``cvxpy``
-formulation, told by the tracker.
+formulation, augmented-Lagrangian rows in ``ilqr_al``, told by the tracker.
 
 The closed-loop checks judge the plant's motion with what ``WithinWorkspace?`` runs every tick
 (``bench.mpc.workspace_shortfall``) — the body boxes on a
@@ -26,10 +26,12 @@ from earthcut.model.grid import GridSpec, HeightMap
 from earthcut.model.zones import (BuriedService, ExclusionZone, OverheadLine, SiteZones, box_points, clearances,
                                   intrusions)
 from earthcut.plugins.mpc.cvxpy_mpc import CvxpyMpc
+from earthcut.plugins.mpc.ilqr_al import IlqrAlMpc
 from earthcut.plugins.mpc.osqp_mpc import OsqpMpc
 from earthcut.plugins.mpc.plant import KinematicPlant, closed_loop
 from earthcut.plugins.mpc.result import MpcNote
-from earthcut.plugins.mpc.scenarios import PIT_SQUARE, light_load, pit_below_bucket, swing_across
+from earthcut.plugins.mpc.scenarios import (PIT_SQUARE, dig_cycle, digging_load, light_load, pit_below_bucket,
+                                            swing_across)
 from earthcut.plugins.mpc.zone_rows import PartLattice, ZoneRows, zone_knots
 from task_world import KinematicBackend, SoilLevel
 
@@ -178,6 +180,49 @@ def test_no_zones_keep_the_layout_of_before(machine):
     assert (mpc.layout.n_var, mpc.layout.n_con) == (n_var + knots, n_con + 2 * knots)
     mpc.keep_out(None, None)
     assert (mpc.layout.n_var, mpc.layout.n_con) == (n_var, n_con)
+
+
+# ----------------------------------------------------------------------------- ilqr_al
+
+
+def test_ilqr_al_keeps_the_stopping_margin_where_the_reference_does_not(machine):
+    """The same pit as for osqp: ilqr_al told the zone climbs out of the margin within 0.5 s and keeps it while it
+    swings across; not told, it tracks the reference 1.2 m inside."""
+    reference, zones = swing_across(machine), pit_below_bucket(machine, 3.3)
+    mpc = IlqrAlMpc(machine)
+    mpc.keep_out(zones, None)
+    kept = closed_loop(mpc, reference, light_load(), 120)
+    assert kept.ok.all() and MpcNote.ZONES_NEAR in mpc.step(6.0, kept.q[60], light_load()(6.0), reference, 6.0).notes
+    later = kept.sub_q[kept.sub_times >= 0.5][::4]  # every 40 ms (the plant's steps are 10 ms)
+    assert workspace_shortfall(machine, zones, later) > 0.0  # (so not a part in the pit either)
+    assert reference.q[-1, 0] - np.radians(1.0) < kept.q[-1, 0] < reference.q[-1, 0] + np.radians(6.0)
+    rows = mpc.last_problem.zones
+    assert rows is not None and rows.knots.tolist() == mpc.builder.zone_knots.tolist()
+
+
+def test_ilqr_al_without_zones_plans_as_if_never_told(machine):
+    """No zones (None, none at all, or told and then untold) give the very controls of a plugin never told: the tick
+    is the one of before, bit for bit; zones far from the plan leave every row out and change nothing either."""
+    reference, load = dig_cycle(cycles=1), digging_load(cycles=1)
+    plain = closed_loop(IlqrAlMpc(machine), reference, load, 12)
+    far = SiteZones(exclusions=(ExclusionZone("far", SQUARE - [30.0, 0.0]),))
+    for zones in (None, SiteZones(), far):
+        mpc = IlqrAlMpc(machine)
+        mpc.keep_out(pit_below_bucket(machine, 3.3), None)
+        mpc.keep_out(zones, None)
+        told = closed_loop(mpc, reference, load, 12)
+        assert np.array_equal(told.command, plain.command) and np.array_equal(told.q, plain.q)
+        assert (mpc.last_problem.zones is None) == (zones is not far)
+
+
+def test_ilqr_al_notes_zones_near_the_plan(machine):
+    reference = swing_across(machine)
+    mpc = IlqrAlMpc(machine)
+    result = mpc.step(0.0, reference.q[0], light_load()(0.0), reference, 0.0)
+    assert result.ok and MpcNote.ZONES_NEAR not in result.notes
+    mpc.keep_out(pit_below_bucket(machine, 5.0), None)  # the margin kept, within the rows' activation
+    result = mpc.step(0.1, reference.q[0], light_load()(0.1), reference, 0.1)
+    assert result.ok and MpcNote.ZONES_NEAR in result.notes and mpc.last_problem.zones.active > 0
 
 
 # ----------------------------------------------------------------------------- the tracker tells the MPC

@@ -63,4 +63,4 @@ class MpcPlugin(Plugin, abc.ABC):
         """Keep the plan out of the site's ``zones`` (exclusion zones, overhead lines, buried services) with the machine
         at ``base``, from the next :meth:`step` on; None or empty: no zones. The executive calls it before each
         reference. This default takes none: the plugin tracks the planner's reference, which keeps out of them, and
-        ``WithinWorkspace?`` stops the machine at a zone's margin (``ilqr_al`` keeps this default)."""
+        ``WithinWorkspace?`` stops the machine at a zone's margin (``osqp``, ``cvxpy`` and ``ilqr_al`` take them)."""

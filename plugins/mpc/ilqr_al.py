@@ -11,6 +11,12 @@ flow, power, stroke and velocity limits in an augmented Lagrangian whose multipl
 penalties are updated in an outer loop, warm-started from the previous tick's controls
 and multipliers (:mod:`.ilqr.solver`).
 
+The site's zones (:meth:`IlqrAlMpc.keep_out`) are the rows ``osqp`` takes (:mod:`.zone_rows`),
+linearised each tick along the rollout of the solve's start (the previous plan's controls
+shifted onto the tick, from the measured state: ``osqp``'s predicted trajectory), and kept as
+augmented-Lagrangian rows on the states at the zone knots; their penalty stands in for the QP's
+slack. Without zones the tick is the one before, operation for operation.
+
 The command is built as ``osqp`` builds it (the valve reference that lands on the
 plan's velocity at the tick's end), kept within the velocity limits and, through a
 last guard, within the strokes. The AL keeps its rows only to its tolerance, and a tick
@@ -22,13 +28,16 @@ raises: bad input, a non-finite or failed solve give a safe stop with a reason c
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 
 import numpy as np
 
+from earthcut.model.frames import BasePose
 from earthcut.model.hydraulics import split_velocity
 from earthcut.model.machine import Machine
 from earthcut.model.trajectory import Trajectory
+from earthcut.model.zones import SiteZones
 
 from .checked_tick import CheckedTickMpc
 from .ilqr.config import IlqrAlConfig
@@ -36,6 +45,7 @@ from .ilqr.solver import AlIlqr, Iterate, Outcome, SolveFailed, shift
 from .problem import ProblemBuilder, TrackingProblem
 from .result import LocalTrajectory, MpcError, MpcNote, MpcResult, safe_stop
 from .tick_inputs import TickInputs
+from .zone_rows import ZoneRows
 
 
 class IlqrAlMpc(CheckedTickMpc):
@@ -53,6 +63,8 @@ class IlqrAlMpc(CheckedTickMpc):
         self._plan: LocalTrajectory | None = None
         #: the problem of the last tick (inspection, tests)
         self.last_problem: TrackingProblem | None = None
+        #: the site's zone rows (:meth:`keep_out`; None: none)
+        self.zone_rows: ZoneRows | None = None
 
     # ------------------------------------------------------------------ family API
 
@@ -62,10 +74,30 @@ class IlqrAlMpc(CheckedTickMpc):
         self._plan = None
         self.solver.damping = self.config.damping_initial
 
+    def keep_out(self, zones: SiteZones | None, base: BasePose | None) -> None:
+        """The zone rows ``osqp`` takes (:mod:`.zone_rows`), as augmented-Lagrangian rows linearised each tick along
+        the solve's start (module docstring); None or empty: none. The builder is not told: it would linearise them
+        along the reference."""
+        cfg = self.config
+        self.zone_rows = (None if zones is None or zones.empty
+                          else ZoneRows(self.machine, zones, base, cfg.zone_buffer, cfg.zone_activation))
+
     def _tick(self, times: np.ndarray, inputs: TickInputs, reference: Trajectory, t_ref: float,
               stop_args: dict, start: float) -> MpcResult:
         problem = self.builder.build(times, inputs.q0, inputs.pressures, reference, t_ref, None, inputs.v0)
-        return self._solve(problem, shift(self._previous, times), stop_args, start)
+        previous = shift(self._previous, times)
+        if self.zone_rows is not None:
+            previous = self.solver.start(problem, previous)
+            problem = self._with_zones(problem, previous)
+        return self._solve(problem, previous, stop_args, start)
+
+    def _with_zones(self, problem: TrackingProblem, start: Iterate) -> TrackingProblem:
+        """``problem`` with the zone rows linearised along the rollout of ``start``'s controls (``ZONES_NEAR`` noted
+        where a row is active), as ``osqp`` linearises them along its prediction."""
+        assert self.zone_rows is not None
+        rows = self.zone_rows.linearise(self.solver.rollout(problem, start.w), self.builder.zone_knots)
+        notes = problem.notes + ((MpcNote.ZONES_NEAR,) if rows.active else ())
+        return dataclasses.replace(problem, zones=rows, zone_penalty=self.config.zone_penalty, notes=notes)
 
     def solve(self, problem: TrackingProblem, start: Iterate | None = None) -> MpcResult:
         """Solve a prepared problem, from ``start`` or cold; keeps the solution for the next tick."""

@@ -36,6 +36,17 @@ rows rescaled with the step length as the weights are; penalties restart at
 ``penalty_initial``. Without one: the reference rates scaled per step into the flow,
 power and velocity limits and followed as closely as the ramps allow, and zero
 multipliers.
+
+Zone rows (``problem.zones``: :mod:`..zone_rows`, linearised by the plugin along the rollout of
+the start, :meth:`AlIlqr.start` and :meth:`AlIlqr.rollout`) are a third group of rows on the
+states at the zone knots, in units of :data:`~.terms.ZONE_UNIT`. Their multipliers are carried over
+in machine time (interpolated between the previous tick's knots, which a 0.1 s tick moves by 2.5
+steps), zero where a row is left out or where the number of zones changed, at the cap where the
+start breaks the row (as ``osqp``'s warm start puts a broken row's dual at its slack's penalty),
+and capped at ``zone_penalty``: that bounds a soft row's dual in the QP, and a row the start
+cannot keep (inside a margin already) would otherwise take its multiplier up with the penalty,
+10 times an update, and carry it into the next ticks, pushing a plan that is out by then on away
+from the zone.
 """
 
 from __future__ import annotations
@@ -49,7 +60,7 @@ from ..problem import TrackingProblem
 from .backward import BoxDdp
 from .config import IlqrAlConfig
 from .inputs import ValveInputs
-from .terms import INPUT_ROWS, STROKE_ROWS, Outputs, Point, Terms, residual
+from .terms import INPUT_ROWS, STROKE_ROWS, ZONE_UNIT, Outputs, Point, Terms, residual
 
 FloatArray = NDArray[np.float64]
 
@@ -78,6 +89,8 @@ class Iterate:
     w: FloatArray  # (N, 4) valve references in [-1, 1]
     lam_in: FloatArray  # (N, 40)
     lam_st: FloatArray  # (N, 6)
+    lam_zn: FloatArray | None = None  # (K, Z) zone rows' multipliers (None: no zones)
+    zone_times: FloatArray | None = None  # (K,) machine times of their knots
 
 
 @dataclass(frozen=True)
@@ -102,7 +115,30 @@ def shift(previous: Iterate | None, times: FloatArray) -> Iterate | None:
     middle = 0.5 * (times[:-1] + times[1:])
     old = np.clip(np.searchsorted(previous.times, middle, side="right") - 1, 0, n - 1)
     scale = (np.diff(times) / np.diff(previous.times)[old])[:, None]
-    return Iterate(times, previous.w[old], scale * previous.lam_in[old], scale * previous.lam_st[old])
+    return Iterate(times, previous.w[old], scale * previous.lam_in[old], scale * previous.lam_st[old],
+                   previous.lam_zn, previous.zone_times)  # (zone rows: mapped in time by AlIlqr.start)
+
+
+def zone_multipliers(problem: TrackingProblem, previous: Iterate | None) -> FloatArray | None:
+    """The zone rows' multipliers (K, Z) for ``problem`` from ``previous``'s, linear in machine time between its
+    knots (held beyond them); zero where a row is left out, all zero without previous ones for as many zones."""
+    rows = problem.zones
+    if rows is None:
+        return None
+    lam = np.zeros(rows.lower.shape)
+    old = None if previous is None else previous.lam_zn
+    if old is not None and previous.zone_times is not None and old.shape[1] == lam.shape[1] and len(old):
+        t_old, t_new = previous.zone_times, problem.times[rows.knots]
+        if len(t_old) == 1:
+            lam[:] = old[0]
+        else:
+            j = np.clip(np.searchsorted(t_old, t_new), 1, len(t_old) - 1)
+            share = np.clip((t_new - t_old[j - 1]) / (t_old[j] - t_old[j - 1]), 0.0, 1.0)[:, None]
+            lam = (1.0 - share) * old[j - 1] + share * old[j]
+    # a row the start breaks starts at the cap, as osqp's warm start puts its dual at the slack's penalty: it pulls
+    # at once (from zero, swing_across kept -0.04 m beyond the margin after 0.5 s, against +0.09 m)
+    lam = np.where(rows.clearance < 0.0, ZONE_UNIT * problem.zone_penalty, lam)
+    return np.where(np.isfinite(rows.lower), lam, 0.0)
 
 
 def cold_controls(problem: TrackingProblem, inputs: ValveInputs) -> FloatArray:
@@ -151,17 +187,39 @@ class AlIlqr:
             ddp = self._ddp[key] = BoxDdp(lead, trail, gain, scale)
         return ddp
 
+    def start(self, problem: TrackingProblem, previous: Iterate | None, inputs: ValveInputs | None = None
+              ) -> Iterate:
+        """The iterate a solve of ``problem`` starts from: ``previous`` (already shifted onto its grid, controls
+        clipped to the box, zone multipliers mapped onto the problem's zone rows: :func:`zone_multipliers`) or the
+        cold start. A problem without zone rows passes ``previous``'s on as they are (the plugin starts from the
+        controls before it linearises the rows, then solves the problem with them from this)."""
+        n = problem.steps
+        if previous is None:
+            w = cold_controls(problem, ValveInputs(problem) if inputs is None else inputs)
+            lam_in, lam_st = np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS))
+        else:
+            w, lam_in, lam_st = np.clip(previous.w, -1.0, 1.0), previous.lam_in, previous.lam_st
+        if problem.zones is None:
+            lam_zn, knots = (None, None) if previous is None else (previous.lam_zn, previous.zone_times)
+        else:
+            lam_zn, knots = zone_multipliers(problem, previous), problem.times[problem.zones.knots]
+        return Iterate(problem.times, w, lam_in, lam_st, lam_zn, knots)
+
+    def rollout(self, problem: TrackingProblem, w: FloatArray) -> FloatArray:
+        """States (N+1, 4) of controls ``w`` from the problem's start (the zone rows are linearised along them)."""
+        return self._states(problem, ValveInputs(problem).velocities(w))
+
     def solve(self, problem: TrackingProblem, start: Iterate | None) -> Outcome:
         cfg = self.config
         n = problem.steps
         terms = Terms(problem, self.outputs, self.length_min, self.length_max)
         inputs = ValveInputs(problem)
         ddp = self._dynamics(problem.lead, problem.step_lengths - problem.lead, inputs.gain, inputs.scale)
-        if start is None:
-            w, lam = cold_controls(problem, inputs), (np.zeros((n, INPUT_ROWS)), np.zeros((n, STROKE_ROWS)))
-        else:
-            w, lam = np.clip(start.w, -1.0, 1.0), (start.lam_in, start.lam_st)
+        first = self.start(problem, start, inputs)
+        w, lam = first.w, (first.lam_in, first.lam_st)
         mu = (np.full((n, INPUT_ROWS), cfg.penalty_initial), np.full((n, STROKE_ROWS), cfg.penalty_initial))
+        if problem.zones is not None:  # the zone rows: a third group
+            lam, mu = lam + (first.lam_zn,), mu + (np.full(first.lam_zn.shape, cfg.penalty_initial),)
         x = self._point(terms, inputs, problem, w, lam, mu)
         iterations = outer = 0
         converged = settled = False
@@ -172,22 +230,23 @@ class AlIlqr:
             if not settled:
                 continue
             # the inner problem is solved for these multipliers and penalties: done, or update them
-            res = max(residual(x.c_in, lam[0], mu[0]), residual(x.c_st, lam[1], mu[1]))
+            res = max(residual(c, m_lam, m_mu) for c, m_lam, m_mu in zip(self._rows(x), lam, mu))
             if res <= cfg.constraint_tolerance:
                 converged = True
                 break
             if outer >= cfg.max_outer:
                 break
-            lam, mu = self._update(x, lam, mu)
+            lam, mu = self._update(x, lam, mu, ZONE_UNIT * problem.zone_penalty)
             outer += 1
             settled = False
-            x.merit = x.cost + float(terms.penalties(x.c_in, x.c_st, lam, mu))
-        violation = max(0.0, float(x.c_in.max()), float(x.c_st.max()))
+            x.merit = x.cost + float(terms.penalties(x.c_in, x.c_st, lam, mu, x.c_zn))
+        violation = max(0.0, *(float(c.max()) for c in self._rows(x) if c.size))
         if settled and not converged:  # the last inner solve finished: the next tick starts from its update
-            lam = self._update(x, lam, mu)[0]
+            lam = self._update(x, lam, mu, ZONE_UNIT * problem.zone_penalty)[0]
         assert x.w is not None
-        return Outcome(x.u, x.q, Iterate(problem.times, x.w, *lam), converged, iterations, outer + 1,
-                       violation, res)
+        return Outcome(x.u, x.q, Iterate(problem.times, x.w, lam[0], lam[1],
+                                              lam[2] if len(lam) > 2 else None, first.zone_times), converged,
+                       iterations, outer + 1, violation, res)
 
     # ------------------------------------------------------------------ parts
 
@@ -242,8 +301,9 @@ class AlIlqr:
         qs = self._states(problem, us)
         hs, jacs = terms.outputs(qs[:, 1:])
         c_in, c_st = terms.constraints(us, qs)
+        c_zn = terms.zone_values(qs)
         costs = terms.cost(us, qs, hs)
-        merits = costs + terms.penalties(c_in, c_st, lam, mu)
+        merits = costs + terms.penalties(c_in, c_st, lam, mu, c_zn)
         ok = (x.merit - merits >= need[1:]) & (merits < x.merit)
         if not ok.any():
             # no step length achieves a decrease: damp harder and try again, unless damped out already
@@ -252,15 +312,24 @@ class AlIlqr:
             return x, stuck
         self.damping = min(self.damping * DAMPING_UP, DAMPING_MAX)
         i = int(np.argmax(ok))
-        taken = Point(us[i], qs[i], hs[i], jacs[i], c_in[i], c_st[i], float(costs[i]), float(merits[i]), w=ws[1 + i])
+        taken = Point(us[i], qs[i], hs[i], jacs[i], c_in[i], c_st[i], float(costs[i]), float(merits[i]), w=ws[1 + i],
+                      c_zn=None if c_zn is None else c_zn[i])
         self._check(taken)
         return taken, False
 
-    def _update(self, x: Point, lam, mu):
-        """Multiplier and penalty update after an outer iteration."""
+    @staticmethod
+    def _rows(x: Point) -> tuple[FloatArray, ...]:
+        """The point's row groups, as the multipliers and penalties are grouped: input, stroke (and zone) rows."""
+        return (x.c_in, x.c_st) if x.c_zn is None else (x.c_in, x.c_st, x.c_zn)
+
+    def _update(self, x: Point, lam, mu, zone_cap: float = np.inf):
+        """Multiplier and penalty update after an outer iteration (zone multipliers at most ``zone_cap``)."""
         cfg = self.config
-        lam = (np.maximum(lam[0] + mu[0] * x.c_in, 0.0), np.maximum(lam[1] + mu[1] * x.c_st, 0.0))
+        rows = self._rows(x)
+        lam = tuple(np.maximum(m_lam + m_mu * c, 0.0) for c, m_lam, m_mu in zip(rows, lam, mu))
+        if len(lam) > 2:
+            lam = lam[:2] + (np.minimum(lam[2], zone_cap),)
         tol = cfg.constraint_tolerance
         mu = tuple(np.where(c > tol, np.minimum(m * cfg.penalty_growth, cfg.penalty_max), m)
-                   for c, m in ((x.c_in, mu[0]), (x.c_st, mu[1])))
+                   for c, m in zip(rows, mu))
         return lam, mu

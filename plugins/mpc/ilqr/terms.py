@@ -18,7 +18,12 @@ Constraints ``c <= 0`` per step, each in units of its limit, all of them *linear
 * velocities ``+-u_i / v_max,i - 1`` (what binds is the swing's: a cylinder's velocity
   follows its bounded valve reference through the lag and cannot pass its limit);
 * strokes ``(l - hi) / STROKE_UNIT``, ``(lo - l) / STROKE_UNIT`` on the cylinder states
-  (the problem's bounds, recovery paths included).
+  (the problem's bounds, recovery paths included);
+* with the site's zones (``problem.zones``, :mod:`..zone_rows`), one row per zone at each zone
+  knot ``k``: ``(lower - g . q_k) / ZONE_UNIT``, the clearance short of margin and buffer by the
+  linearised row (``-inf``: a row left out, its term zero). They are the ``osqp`` plugin's soft rows; the
+  augmented Lagrangian's penalty stands in for the QP's slack (a row the start cannot keep
+  pushes the plan out, it does not make the tick fail).
 
 The ramps (valve lag, swing acceleration) are bounds on the controls (:mod:`.inputs`),
 not rows. Written with ``|.|`` or ``max`` instead, the rows have kinks where a velocity changes
@@ -48,6 +53,11 @@ AT_LIMIT = 1e-3
 STROKE_UNIT = 0.01
 #: sign patterns of the four actuators (16, 4): +1 extending, -1 retracting
 PATTERNS = 1.0 - 2.0 * ((np.arange(16)[:, None] >> np.arange(4)[None, :]) & 1)
+#: zone rows' unit [m]: with ``penalty_initial`` (1e5 per unit squared) a row a metre short pulls about as hard
+#: as the QP's exact penalty (1e6 per metre). In centimetres (as strokes) or metres the swing_across start, 1.2 m
+#: inside a margin, left it after 0.6-0.7 s against 0.5 s (the centimetres' plans ran 60-70 % over the flow limit
+#: and their commands were scaled down onto it; in metres the plans stood 0.3-0.6 m off the margin later on)
+ZONE_UNIT = 0.3
 #: input rows per step: 16 flow and 16 power patterns, +- four velocities
 FLOW_POWER = slice(0, 32)
 VELOCITY = slice(32, 40)
@@ -85,6 +95,7 @@ class Point:
     merit: float  # cost plus the augmented-Lagrangian terms
     model: tuple[FloatArray, ...] | None = None  # the cost's Gauss-Newton terms, once computed
     w: FloatArray | None = None  # (N, 4) the controls the inputs come from
+    c_zn: FloatArray | None = None  # (K, Z) zone rows at the zone knots (None: the problem has none)
 
 
 def penalty(c: FloatArray, lam: FloatArray, mu: FloatArray) -> FloatArray:
@@ -138,6 +149,15 @@ class Terms:
         self._input_weight = problem.input_weight.ravel()
         self._input_curvature_diag = np.zeros((problem.steps, 16))
         self._input_curvature_diag[:, ::5] = 2.0 * problem.input_weight
+        # the zone rows (if any): c = lower - g . q_k at the knots, rows of q_1..q_N at knot - 1
+        zones = problem.zones
+        self.zoned = zones is not None
+        if zones is not None:
+            self.zone_at = zones.knots - 1
+            self.zone_gradient = zones.gradient / ZONE_UNIT  # (K, Z, 4): dc/dq = -gradient
+            self.zone_lower = zones.lower / ZONE_UNIT
+            self._zone_curvature = np.einsum("kzi,kzj->kzij", self.zone_gradient, self.zone_gradient).reshape(
+                zones.lower.shape + (16,))
 
     # ------------------------------------------------------------------ values
 
@@ -166,6 +186,12 @@ class Terms:
         strokes += self._stroke_offset
         return c, strokes
 
+    def zone_values(self, q: FloatArray) -> FloatArray | None:
+        """Zone rows ``(..., K, Z)`` at states ``(..., N+1, 4)``, in ``ZONE_UNIT`` (None: the problem has no zones)."""
+        if not self.zoned:
+            return None
+        return self.zone_lower - np.einsum("kzj,...kj->...kz", self.zone_gradient, q[..., self.zone_at + 1, :])
+
     def cost(self, u: FloatArray, q: FloatArray, h: FloatArray) -> FloatArray:
         """Tracking and input cost (summed over steps; leading axes kept)."""
         p = self.p
@@ -178,18 +204,23 @@ class Terms:
         return ((e @ p.output_weight + dq @ p.config_weight) @ self.weight
                 + du.reshape(du.shape[:-2] + (-1,)) @ self._input_weight)
 
-    def evaluate(self, u: FloatArray, q: FloatArray, lam: tuple[FloatArray, FloatArray],
-                 mu: tuple[FloatArray, FloatArray], jacobian: bool = True) -> Point:
-        """One iterate with outputs, constraint rows, cost and merit."""
+    def evaluate(self, u: FloatArray, q: FloatArray, lam: tuple[FloatArray, ...],
+                 mu: tuple[FloatArray, ...], jacobian: bool = True) -> Point:
+        """One iterate with outputs, constraint rows, cost and merit (``lam``, ``mu``: per row group, input, stroke
+        and, with zones, zone rows)."""
         h, jac = self.outputs(q[1:], jacobian)
         c_in, c_st = self.constraints(u, q)
+        c_zn = self.zone_values(q)
         cost = float(self.cost(u, q, h))
-        return Point(u, q, h, jac, c_in, c_st, cost, cost + float(self.penalties(c_in, c_st, lam, mu)))
+        return Point(u, q, h, jac, c_in, c_st, cost, cost + float(self.penalties(c_in, c_st, lam, mu, c_zn)),
+                     c_zn=c_zn)
 
     @staticmethod
-    def penalties(c_in: FloatArray, c_st: FloatArray, lam: tuple[FloatArray, FloatArray],
-                  mu: tuple[FloatArray, FloatArray]) -> FloatArray:
-        return penalty(c_in, lam[0], mu[0]) + penalty(c_st, lam[1], mu[1])
+    def penalties(c_in: FloatArray, c_st: FloatArray, lam: tuple[FloatArray, ...], mu: tuple[FloatArray, ...],
+                  c_zn: FloatArray | None = None) -> FloatArray:
+        """The rows' augmented-Lagrangian terms; the zone rows' (``lam[2]``, ``mu[2]``) where ``c_zn`` is given."""
+        total = penalty(c_in, lam[0], mu[0]) + penalty(c_st, lam[1], mu[1])
+        return total if c_zn is None else total + penalty(c_zn, lam[2], mu[2])
 
     # ------------------------------------------------------------------ derivatives
 
@@ -223,7 +254,7 @@ class Terms:
         gq = np.einsum("kji,kj->ki", wj, e) + wc * (x.q[1:] - p.q_ref[1:])
         return qq, gq, 2.0 * p.input_weight * (x.u - p.u_ref), self._input_curvature_diag
 
-    def quadratic(self, x: Point, lam: tuple[FloatArray, FloatArray], mu: tuple[FloatArray, FloatArray],
+    def quadratic(self, x: Point, lam: tuple[FloatArray, ...], mu: tuple[FloatArray, ...],
                   active: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None) -> Quadratic:
         """Gradient and Gauss-Newton Hessian of the merit at ``x``, all steps in a few array operations.
 
@@ -249,4 +280,9 @@ class Terms:
         uu = (om @ self._input_curvature + uu).reshape(-1, 4, 4)
         gq = gq + ns @ self.stroke_rows
         qq = (os_ @ self._stroke_curvature + qq).reshape(-1, 4, 4)
+        if x.c_zn is not None:  # the zone rows at their knots, modelled as the default picks (any ``active`` aside)
+            shifted_zn = lam[2] + mu[2] * x.c_zn
+            on = (shifted_zn > 0.0) | (x.c_zn > -AT_LIMIT)
+            gq[self.zone_at] -= np.einsum("kz,kzj->kj", np.maximum(shifted_zn, 0.0), self.zone_gradient)
+            qq[self.zone_at] += np.einsum("kz,kzi->ki", mu[2] * on, self._zone_curvature).reshape(-1, 4, 4)
         return Quadratic(uu=uu, u=gu, qq=qq, q=gq)
