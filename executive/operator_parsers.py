@@ -12,7 +12,7 @@ from earthcut.model.cli_types import finite
 
 
 def add_operator_parsers(sub: Any) -> None:
-    """The four commands' parsers (their handlers: ``cmd_*`` below)."""
+    """The four commands' parsers (their handlers: :mod:`.operator_cli`'s ``cmd_*``)."""
     p = sub.add_parser("stop", help="stop the machine of the run in RUN now (valves neutral, e-stop latched; the run "
                                     "ends stopped): needs executive.operator_station in its mission")
     p.add_argument("run", metavar="RUN", help="the run's folder (it holds operator.json)")
