@@ -116,6 +116,25 @@ def test_planes_off_the_targets_surface_are_left_out_as_the_loop_left_them(machi
     assert got.any() and not got[points[:, 0] < -2.0].any()
 
 
+def test_a_target_that_ends_past_the_roi_answers_as_a_whole_one_where_it_is_defined(machine):
+    """A design surface (LandXML) that ends 2 m past the ROI: the planes run on into NaN beyond it. The defined part
+    answers as the same target everywhere would (this raised: the toe window's count was taken over the NaN too);
+    beyond the end nothing is finishable."""
+    planner = ExcavationPlanner(machine)
+
+    def whole(x, y):
+        return 0.0 * np.asarray(x) + 0.0 * np.asarray(y)
+
+    def ending(x, y):
+        return np.where(np.asarray(x) > 9.0, np.nan, whole(x, y))
+
+    points = np.column_stack([np.linspace(4.5, 10.0, 12), np.linspace(-1.0, 1.0, 12)])
+    inside = points[:, 0] < 8.5
+    got = planner.finishable(ending, BasePose(), points)
+    assert np.array_equal(got[inside], planner.finishable(whole, BasePose(), points)[inside]) and got[inside].any()
+    assert not got[points[:, 0] > 9.0].any()
+
+
 def test_no_points_no_answers(machine):
     planner = ExcavationPlanner(machine)
     got = planner.finishable(SlopeTerrain(kind="slope", angle=45.0, direction=0.0, toe=4.6, height=1.5), BasePose(),

@@ -58,8 +58,15 @@ def _samples(plane: ExcavationPlane, widest: ArrayLike) -> NDArray[np.intp]:
 
 
 def _widest(plane: ExcavationPlane, h: FloatArray) -> FloatArray:
-    """The widest of the half widths ``h`` (radii of a plane; per plane of a stack, ``h`` with the planes leading)."""
-    return np.max(h, axis=tuple(range(1, np.ndim(h)))) if plane.stacked else np.max(h)
+    """The widest of the finite half widths ``h`` (radii of a plane; per plane of a stack, ``h`` with the planes
+    leading); 0 (one sub-sample) for a plane with none.
+
+    Where the target is undefined (NaN: off a LandXML surface) so is the toe window, and its line is NaN there
+    whatever the count; counting only the defined part keeps the rest of the plane gradeable (counted over all of
+    it, a target that ends 2 m past the ROI made the finishability check raise)."""
+    finite = np.where(np.isfinite(h), h, -np.inf)
+    widest = np.max(finite, axis=tuple(range(1, np.ndim(h)))) if plane.stacked else np.max(finite)
+    return np.where(np.isfinite(widest), widest, 0.0)
 
 
 def _mean(plane: ExcavationPlane, r: FloatArray, h: float | FloatArray,
