@@ -49,7 +49,8 @@ def half_width(offset: float, plane: ExcavationPlane) -> float:
 def _samples(plane: ExcavationPlane, widest: ArrayLike) -> NDArray[np.intp]:
     """Sub-samples each side of a window whose half width is at most ``widest`` [m] (one count per plane of a stack).
 
-    A width that is not finite (the target undefined somewhere in the plane) has no count: ``ValueError``.
+    A width that is not finite has no count: ``ValueError`` (a guard: :func:`_widest` passes only finite ones, and
+    the default window is one finite width).
     """
     count = np.ceil(np.asarray(widest, dtype=float) / plane.dr * _SAMPLES_PER_BIN)
     if not np.isfinite(count).all():
