@@ -3,7 +3,9 @@
 A leaf is a py_trees behaviour registered by name under the ``earthcut.behaviours``
 entry-point group. Its class says, for the tree builder and for people:
 
-* ``Config`` — a pydantic model of the parameters a ``tree:`` section may give it,
+* ``Config`` — a pydantic model of the parameters a ``tree:`` section may give it
+  (a :class:`LeafConfig`; kept in a module of its own where most trees give it
+  parameters, so that checking a tree need not import the behaviour),
 * ``INPUT_PORTS`` / ``OUTPUT_PORTS`` — its ports, py_trees' typed ports
   (:class:`~py_trees.ports.PortsMixin`): each a :class:`Port` with its data type and its
   default blackboard key, which a tree may remap per leaf,
@@ -25,12 +27,12 @@ from typing import Any, ClassVar
 import py_trees
 from py_trees.common import Status
 from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
-from pydantic import BaseModel, ConfigDict
 
 from earthcut.model.messages import Fault, FaultSeverity
 
 from . import keys
 from .context import MissionContext
+from .leaf_config import LeafConfig
 from .plugin_gate import PluginFault, guarded
 
 
@@ -51,12 +53,6 @@ class Port(PortInformation):
         object.__setattr__(self, "key", key)
         super().__init__(data_type=keys.TYPES.get(key, object) if data_type is None else data_type,
                          required=required, description=description, default_value=default_value)
-
-
-class LeafConfig(BaseModel):
-    """Base of every leaf's parameters: unknown keys are errors, values are frozen."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
 class Leaf(PortsMixin, py_trees.behaviour.Behaviour):

@@ -25,11 +25,10 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from py_trees.common import Status
-from pydantic import Field
 
 from earthcut.model.dump_area import DumpArea
 from earthcut.model.frames import BasePose, wrap_angle
@@ -44,7 +43,8 @@ from earthcut.plugins.planning.results import CyclePlan, Outcome, ProfileKind
 from . import keys
 from .background import BackgroundJob, JobState
 from .errors import TaskError
-from .leaf import Leaf, LeafConfig, Port
+from .leaf import Leaf, Port
+from .plan_cycle_config import PlanCycleConfig
 from .plugin_gate import PluginFault
 from .state import current_share, estimated_state
 
@@ -112,16 +112,7 @@ class PlanCycle(Leaf):
         "command": Port(keys.MACHINE_COMMAND, "velocities commanded (zero: holding while planning)"),
     }
 
-    class Config(LeafConfig):
-        profile: Literal["normal_digging", "tip_grading"] = Field(
-            description="the digging profile the tree chose for this cycle")
-        planning_time: float = Field(1.0, gt=0, le=30,
-                                     description="machine time after which a simulated run takes up the plan [s]")
-        max_planning_time: float = Field(20.0, gt=0, description="give up waiting for the planner after this [s]")
-        max_planes: int = Field(4, ge=1, description="planes tried per cycle before giving up")
-        region_margin: float = Field(1.0, ge=0, description="how far beyond the share the cut may reach [m]: a face "
-                                                            "cannot stand vertical at the ROI's edge, so the planner's "
-                                                            "batter must start outside it")
+    Config = PlanCycleConfig
 
     def initialise(self) -> None:
         self._job: BackgroundJob[PlanAnswer] | None = None

@@ -1,13 +1,15 @@
 """The command line's start-up: ``earthcut validate``, ``tree`` and ``--version`` as a user starts them.
 
-Each command is a fresh interpreter, timed from outside (``subprocess``), beside two references
-started in the same rounds: ``python -c pass`` and ``python -c "import numpy, pydantic, yaml,
-py_trees"`` — the libraries no check of a mission can do without. Rounds interleave the
-commands, so the ratios (``cli.validate_over_libraries``) hold on a host whose speed drifts;
-the absolute figures differ twice over between hosts.
+Each command is a fresh interpreter, timed from outside (``subprocess``), beside three references
+started in the same rounds: ``python -c pass``, ``python -c "import numpy, pydantic, yaml,
+py_trees"`` (the libraries of a tree: ``tree`` builds one) and ``python -c "import numpy,
+pydantic, yaml"`` (those of a check: ``validate`` imports no py_trees). Rounds interleave the
+commands, so the ratios (``cli.validate_over_libraries``, ``cli.validate_over_check_libraries``)
+hold on a host whose speed drifts; the absolute figures differ twice over between hosts.
 
 Children run without ``PYTHONDONTWRITEBYTECODE``: the warm-up round writes the bytecode
-cache as a user's first command does, and the timed rounds read it.
+cache as a user's first command does, and the leaf models' cache
+(:mod:`earthcut.executive.leaf_model_cache`) likewise; the timed rounds read both.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ _MAIN = "import sys; from earthcut.executive.cli import main; sys.exit(main())"
 COMMANDS: dict[str, list[str]] = {
     "python": ["-c", "pass"],
     "libraries": ["-c", "import numpy, pydantic, yaml, py_trees"],
+    "check_libraries": ["-c", "import numpy, pydantic, yaml"],
     "version": ["-c", _MAIN, "--version"],
     "validate": ["-c", _MAIN, "validate", str(QUICK)],
     "tree": ["-c", _MAIN, "tree", str(QUICK), "--format", "ascii"],
@@ -57,7 +60,7 @@ def measure(rounds: int) -> dict[str, float]:
     for name, values in samples.items():
         figures[f"cli.{name}_ms"] = float(np.median(values))
         figures[f"cli.{name}_ms_p99"] = float(np.percentile(values, 99))
-    for name in ("validate", "tree"):  # pair by pair: each round's ratio, then the median
-        ratios = np.divide(samples[name], samples["libraries"])
-        figures[f"cli.{name}_over_libraries"] = float(np.median(ratios))
+    for name, reference in (("validate", "libraries"), ("tree", "libraries"), ("validate", "check_libraries")):
+        ratios = np.divide(samples[name], samples[reference])  # pair by pair: each round's ratio, then the median
+        figures[f"cli.{name}_over_{reference}"] = float(np.median(ratios))
     return figures

@@ -254,7 +254,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     from .mission import load_mission
     from .mission.runtime import cut_volume
-    from .tree.build import unbuilt_leaves
+    from .tree.declared import unbuilt_leaves
 
     status = EXIT_OK
     for path in args.missions:

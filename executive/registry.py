@@ -25,6 +25,9 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Any
 
+from .leaf_model import LeafModel
+from .leaf_model_cache import LeafModelCache
+
 #: family -> entry-point group
 GROUPS: dict[str, str] = {
     "mapping": "earthcut.mapping",
@@ -109,6 +112,7 @@ class Entry:
     config_loader: Callable[[], Any] | None = field(default=None, repr=False)
     config_source: str | None = None  # "module:attribute" of the config entry point
     _config: Any = field(default=_UNLOADED, repr=False)
+    _leaf_model: LeafModel | None = field(default=None, repr=False)  # a behaviour's declarations, once read
 
     def load(self) -> Any:
         """The member (class or object); :class:`LoadFailed` if importing it fails."""
@@ -121,6 +125,12 @@ class Entry:
         if self.error is not None:
             raise LoadFailed(self.family, self.name, self.error)
         return self._object
+
+    @property
+    def builtin(self) -> bool:
+        """Whether this is one of earthcut's own entry points (its sources are earthcut's: its leaf model is
+        cached, its Config's defaults are tested to validate)."""
+        return self.distribution == "earthcut" and self.source.startswith("earthcut.")
 
     @property
     def loaded(self) -> bool:
@@ -189,6 +199,7 @@ class Registry:
 
     def __init__(self, *, entry_points: bool = True):
         self._entries: dict[str, dict[str, Entry]] = {family: {} for family in GROUPS}
+        self._leaf_cache: LeafModelCache | None = None
         if entry_points:
             self._discover()
 
@@ -245,6 +256,25 @@ class Registry:
     def config_model(self, family: str, name: str) -> Any:
         """The ``Config`` model of member ``name`` (see :meth:`Entry.config_model`), without its solvers if it can."""
         return self.entry(family, name).config_model()
+
+    def leaf_model(self, name: str) -> LeafModel:
+        """What the leaf ``name`` declares (:class:`.leaf_model.LeafModel`): for earthcut's own leaves from the
+        cache (:mod:`.leaf_model_cache`) without importing them, for the rest read off the loaded class.
+
+        :class:`UnknownEntry` or :class:`LoadFailed` as :meth:`load`; :class:`.leaf_model.NotALeaf` for a
+        behaviour that is not an earthcut leaf.
+        """
+        entry = self.entry("behaviours", name)
+        if entry._leaf_model is None:
+            cached = self._own_leaves().get(name) if entry.builtin else None
+            entry._leaf_model = cached if cached is not None else LeafModel.of(entry.load(), name)
+        return entry._leaf_model
+
+    def _own_leaves(self) -> LeafModelCache:
+        if self._leaf_cache is None:
+            own = {entry.name: entry.source for entry in self.entries("behaviours") if entry.builtin}
+            self._leaf_cache = LeafModelCache(own, lambda name: LeafModel.of(self.load("behaviours", name), name))
+        return self._leaf_cache
 
 
 _default: Registry | None = None

@@ -41,7 +41,7 @@ from .report import RunReport
 from .run_log import FILE_NAME as RUN_LOG_FILE, RunLog
 from .runner import RunOutcome, RunSettings, run_tree
 from .tree import BuiltTree, build_tree
-from .tree.build import plugin_users
+from .tree.declared import plugin_users
 from .tree.render import default_style, text_tree
 
 

@@ -179,7 +179,8 @@ class _Closer:
     # ------------------------------------------------------------------ tree
 
     def tree(self) -> None:
-        from .tree.nodes import NODE_TYPES, SUBTREE  # noqa: PLC0415
+        from .tree.node_attrs import SUBTREE  # noqa: PLC0415
+        from .tree.nodes import NODE_TYPES  # noqa: PLC0415
 
         node, condition = _ref(TREE_NODE), _ref(TREE_CONDITION)
         kinds: dict[str, Any] = {}

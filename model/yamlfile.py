@@ -163,8 +163,8 @@ class _Refused(yaml.MarkedYAMLError):
     """A file the loader will not compose (too many values once expanded, a recursive alias, too deep)."""
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """PyYAML's safe loader composing under limits, so that no file can make it hang or overflow the stack.
+class _Limits:
+    """PyYAML's composer under limits, so that no file can make it hang or overflow the stack.
 
     Counts, while composing, how many values the document holds once every alias is expanded
     (an alias adds the whole of what it refers to, so nested anchors multiply) and refuses at
@@ -173,16 +173,17 @@ class _BoundedLoader(yaml.SafeLoader):
     that is still being composed (``&a [*a]``) is refused too: the data would contain itself.
     """
 
-    def __init__(self, text: str):
-        super().__init__(text)
+    anchors: dict[str, yaml.Node]
+
+    def _start_limits(self) -> None:
         self._shape: dict[yaml.Node, tuple[int, int]] = {}  # each composed node: (values, depth) once expanded
         self._expanded = 0
         self._depth = 0
 
     def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
-        mark = self.peek_event().start_mark
-        if self.check_event(yaml.AliasEvent):
-            node = super().compose_node(parent, index)
+        mark = self.peek_event().start_mark  # type: ignore[attr-defined]
+        if self.check_event(yaml.AliasEvent):  # type: ignore[attr-defined]
+            node = super().compose_node(parent, index)  # type: ignore[misc]
             shape = self._shape.get(node)
             if shape is None:
                 raise _Refused(None, None, f"the alias *{self._anchor_of(node)} refers to a value that contains "
@@ -192,7 +193,7 @@ class _BoundedLoader(yaml.SafeLoader):
         self._depth += 1
         if self._depth > MAX_DEPTH:
             raise _Refused(None, None, f"lists and mappings nested more than {MAX_DEPTH} deep", mark)
-        node = super().compose_node(parent, index)
+        node = super().compose_node(parent, index)  # type: ignore[misc]
         self._depth -= 1
         if isinstance(node, yaml.SequenceNode):
             children = [self._shape[child] for child in node.value]
@@ -208,6 +209,23 @@ class _BoundedLoader(yaml.SafeLoader):
         self._count(1, mark)
         return node
 
+    def _count(self, added: int, mark: yaml.Mark) -> None:
+        self._expanded += added
+        if self._expanded > MAX_NODES:
+            raise _Refused(None, None, f"the aliases expand the file to more than {MAX_NODES:,} values (anchors "
+                                       f"holding aliases of other anchors multiply: a 'billion laughs')", mark)
+
+    def _anchor_of(self, node: yaml.Node) -> str:
+        return next((name for name, anchored in self.anchors.items() if anchored is node), "?")
+
+
+class _PurePythonLoader(_Limits, yaml.SafeLoader):
+    """The bounded loader on PyYAML's pure-Python scanner and parser (where PyYAML is built without libyaml)."""
+
+    def __init__(self, text: str):
+        super().__init__(text)
+        self._start_limits()
+
     def fetch_flow_sequence_start(self) -> None:
         self._flow_limit()
         super().fetch_flow_sequence_start()
@@ -221,14 +239,25 @@ class _BoundedLoader(yaml.SafeLoader):
         if self.flow_level >= MAX_DEPTH:
             raise _Refused(None, None, f"lists and mappings nested more than {MAX_DEPTH} deep", self.get_mark())
 
-    def _count(self, added: int, mark: yaml.Mark) -> None:
-        self._expanded += added
-        if self._expanded > MAX_NODES:
-            raise _Refused(None, None, f"the aliases expand the file to more than {MAX_NODES:,} values (anchors "
-                                       f"holding aliases of other anchors multiply: a 'billion laughs')", mark)
 
-    def _anchor_of(self, node: yaml.Node) -> str:
-        return next((name for name, anchored in self.anchors.items() if anchored is node), "?")
+if yaml.__with_libyaml__:
+    class _LibyamlLoader(_Limits, yaml.composer.Composer, yaml.cyaml.CParser, yaml.constructor.SafeConstructor,
+                         yaml.resolver.Resolver):
+        """The bounded loader on libyaml's scanner and parser (PyYAML's C parser, a tenth of the pure-Python
+        one's time: 20 ms of a machine file's read), with PyYAML's own composer in Python on its events, so that
+        the limits are kept node by node. A text it refuses is read again by :class:`_PurePythonLoader` for the
+        message (:func:`parse_yaml`)."""
+
+        def __init__(self, text: str):
+            yaml.cyaml.CParser.__init__(self, text)
+            yaml.composer.Composer.__init__(self)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+            self._start_limits()
+
+    _BoundedLoader: type[_Limits] = _LibyamlLoader
+else:  # pragma: no cover - PyYAML's wheels come with libyaml
+    _BoundedLoader = _PurePythonLoader
 
 
 def _position(text: str, offset: int) -> tuple[int, int]:
@@ -249,11 +278,38 @@ def parse_yaml(text: str, file: str = "<string>", *, allow_empty: bool = True) -
 
     An empty document (nothing but comments and blank lines) is ``{}``, or with
     ``allow_empty=False`` the one error "the file is empty".
+
+    libyaml reads the text (:data:`_BoundedLoader`); a text it will not read is read again by
+    PyYAML's pure-Python parser, whose messages say what it found where (``expected ',' or ']',
+    but got '}'``), count positions in characters and refuse nesting at :data:`MAX_DEPTH` (libyaml
+    stops at 1,000 levels, in words of its own).
     """
-    loader: _BoundedLoader | None = None
     try:
-        loader = _BoundedLoader(text)  # checks every character at once (ReaderError)
-        node = loader.get_single_node()
+        node, loader = _compose(text, file, _BoundedLoader)
+    except ConfigError:
+        if _BoundedLoader is _PurePythonLoader:
+            raise
+        node, loader = _compose(text, file, _PurePythonLoader)  # its own mistake, in PyYAML's words
+    located = LocatedData(file, None)
+    errors: list[Located] = []
+    if _empty(node):
+        if not allow_empty:
+            raise ConfigError([Located(file, 1, 1, (), "the file is empty")])
+        located.data = {}
+    else:
+        located.data = _convert(node, (), located, loader, errors)
+    if errors:
+        raise ConfigError(errors)
+    return located
+
+
+def _compose(text: str, file: str, loader_class: type[_Limits]) -> tuple[yaml.Node | None, Any]:
+    """The document's node graph, composed under the limits by ``loader_class``, and the loader (its constructor
+    makes the values); what it cannot compose is a located :class:`ConfigError`."""
+    loader: Any = None
+    try:
+        loader = loader_class(text)  # type: ignore[call-arg]  # the pure-Python reader checks every character here
+        return loader.get_single_node(), loader
     except yaml.reader.ReaderError as exc:  # a control character or another one YAML does not allow
         line, column = _position(text, exc.position)
         code = exc.character if isinstance(exc.character, int) else ord(exc.character)
@@ -274,17 +330,6 @@ def parse_yaml(text: str, file: str = "<string>", *, allow_empty: bool = True) -
     finally:
         if loader is not None:
             loader.dispose()
-    located = LocatedData(file, None)
-    errors: list[Located] = []
-    if _empty(node):
-        if not allow_empty:
-            raise ConfigError([Located(file, 1, 1, (), "the file is empty")])
-        located.data = {}
-    else:
-        located.data = _convert(node, (), located, loader, errors)
-    if errors:
-        raise ConfigError(errors)
-    return located
 
 
 def read_text(path: str | Path, reads_as: str) -> str:

@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# the leaf-model cache (executive/leaf_model_cache.py) of this test process and the commands it starts: never the
+# user's own, and fresh for each session (a worker's models are written by its first tree)
+os.environ["EARTHCUT_CACHE_DIR"] = tempfile.mkdtemp(prefix="earthcut-test-cache-")
 
 import pytest
 

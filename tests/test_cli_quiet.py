@@ -15,6 +15,7 @@ from earthcut.executive import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = str(ROOT / "missions" / "quick.yaml")
+QUICK_TEXT = (ROOT / "missions" / "quick.yaml").read_text()
 BANNER = "pybullet build time"
 
 #: what a plugin needs only when it works (the simulator is tested apart: it must never be there)
@@ -51,6 +52,9 @@ def modules_after(*argv: str) -> tuple[int, set[str], str, str]:
 
 @pytest.fixture(scope="module")
 def validate_and_tree():
+    """Each command in a fresh interpreter, after a first validate has written the leaf models' cache (the
+    session's own, tests/conftest.py): the second and later checks of a mission are the ones to be quick."""
+    modules_after("validate", QUICK)
     return {"validate": modules_after("validate", QUICK), "tree": modules_after("tree", QUICK, "--format", "ascii")}
 
 
@@ -72,17 +76,49 @@ def test_commands_that_do_not_simulate_import_no_plugin_solver(validate_and_tree
     assert not [m for m in modules if m == "matplotlib" or m.startswith("matplotlib.")]
 
 
+#: the configs of the plugin slots and the backend quick.yaml chooses by name alone
+UNGIVEN_CONFIGS = {"earthcut.plugins.mpc.config", "earthcut.plugins.inspection.config", "earthcut.backends.sim.config"}
+
+
 @pytest.mark.parametrize("command", ["validate", "tree"])
 def test_commands_that_do_not_simulate_load_the_plugins_configs_only(validate_and_tree, command):
     """The registry loads each chosen plugin's and backend's Config from its light module (the entry points in
     earthcut.<family>.config), so neither scipy nor any solver, renderer or bus library comes in; the planner is
-    the one plugin loaded (it answers what each base location can finish)."""
+    the one plugin loaded (it answers what each base location can finish). validate does not even load the Config
+    of a built-in member the mission gives no config section: its defaults validate (test_executive_registry.py)."""
     rc, modules, _, err = validate_and_tree[command]
     assert rc == 0, err
     assert not sorted(m for m in modules if m.split(".")[0] in NOT_FOR_A_CHECK)
     assert not sorted(m for m in IMPLEMENTATIONS if m in modules)
-    assert {"earthcut.plugins.mpc.config", "earthcut.plugins.inspection.config",
-            "earthcut.backends.sim.config"} <= modules
+    if command == "validate":  # tree builds the tree: its leaves' modules name the plugins' result and config types
+        assert not UNGIVEN_CONFIGS & modules
+
+
+def test_validate_imports_no_leaf_and_no_py_trees(validate_and_tree):
+    """Validate checks the tree against the leaves' declarations (executive/leaf_model.py, cached), and the
+    parameters the default tree gives (PlanCycle's profile) against a Config kept apart from its behaviour."""
+    rc, modules, _, err = validate_and_tree["validate"]
+    assert rc == 0, err
+    assert not [m for m in modules if m.split(".")[0] == "py_trees"]
+    assert not [m for m in modules if m.startswith("earthcut.behaviours.") and m not in (
+        "earthcut.behaviours.keys", "earthcut.behaviours.leaf_config", "earthcut.behaviours.plan_cycle_config")]
+
+
+def test_validate_loads_the_config_of_a_section_the_mission_gives_and_no_more(tmp_path):
+    text = QUICK_TEXT.replace("  mpc: osqp\n", "  mpc: {name: osqp, config: {horizon: 4.0}}\n").replace(
+        "backend: {kind: sim}", "backend: {kind: sim, soil: clay_loam}")
+    assert text != QUICK_TEXT
+    mission = tmp_path / "quick.yaml"
+    mission.write_text(text)
+    rc, modules, _, err = modules_after("validate", str(mission))
+    assert rc == 0, err
+    assert {"earthcut.plugins.mpc.config", "earthcut.backends.sim.config"} <= modules
+    assert "earthcut.plugins.inspection.config" not in modules
+    assert not sorted(m for m in IMPLEMENTATIONS if m in modules)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("horizon: 4.0", "horizon: -4.0"))
+    rc, _, _, err = modules_after("validate", str(bad))
+    assert rc == 2 and "plugins.mpc.config.horizon" in err
 
 
 def test_no_command_prints_the_pybullet_banner_not_even_one_that_simulates():

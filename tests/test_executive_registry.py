@@ -55,6 +55,23 @@ def test_every_plugin_and_backend_names_its_config_in_a_light_module():
                 assert cls.Config is model, f"{family} {entry.name!r}: {entry.config_source} is not its Config"
 
 
+def test_every_built_in_plugin_and_backend_takes_its_config_defaults():
+    """A mission may name a built-in member without a config section, and validate then loads no Config for it
+    (the loader's Selection makes the defaults when a run reads them): the defaults alone must validate."""
+    registry = Registry()
+    members = [entry for family in CONFIG_GROUPS for entry in registry.entries(family)]
+    assert len(members) >= 10 and all(entry.builtin for entry in members)
+    for entry in members:
+        model = entry.config_model()
+        assert isinstance(model.model_validate({}), model), f"{entry.family} {entry.name!r}"
+
+
+def test_only_earthcut_s_own_entry_points_are_built_in():
+    registry = Registry()
+    assert registry.entry("mpc", "osqp").builtin and registry.entry("behaviours", "Cut").builtin
+    assert not registry.add("mpc", "osqp", FakeMapper).builtin  # one added in code: its Config is checked
+
+
 def test_a_config_is_read_off_the_class_where_no_config_entry_point_names_it():
     registry = Registry(entry_points=False)
     registry.add("mapping", "lazy", FakeMapper)

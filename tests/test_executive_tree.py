@@ -19,7 +19,7 @@ from earthcut.behaviours.leaf import Unbuilt
 from earthcut.executive.mission import load_mission
 from earthcut.executive.registry import using
 from earthcut.executive.tree import build_tree, describe, parse_tree, tree_document, tree_yaml
-from earthcut.executive.tree.build import unbuilt_leaves
+from earthcut.executive.tree.declared import unbuilt_leaves
 from earthcut.executive.tree.render import dot_tree, text_tree
 from earthcut.model.yamlfile import ConfigError, format_path, parse_yaml
 
@@ -137,7 +137,7 @@ def test_the_tree_package_exports_each_name_from_its_module_when_first_read():
 def test_the_unbuilt_leaves_are_found_without_building_the_tree(registry):
     """``earthcut validate`` counts them from the parsed tree: the same list, in the same order, as a build gives."""
     spec = parse(EVERY_KIND, registry)
-    found = unbuilt_leaves(spec, registry)
+    found = unbuilt_leaves(spec)
     assert [(u.kind, u.where) for u in found] == [("Survey", "tree.yaml:32:17")]
     assert found == build_tree(spec, None, registry).unbuilt
 

@@ -120,7 +120,7 @@ tree:
     assert Take.taken == [4.0]
     storage = py_trees.blackboard.Blackboard.storage
     assert storage["/demo/elsewhere"] == 4.0 and CHOICE not in storage
-    assert check_wiring(parse(text, registry), parse_yaml(text, "tree.yaml"), registry) == []
+    assert check_wiring(parse(text, registry), parse_yaml(text, "tree.yaml")) == []
 
 
 def test_an_xml_tree_remaps_a_port_the_same_way(registry):
@@ -139,13 +139,13 @@ def test_an_xml_tree_remaps_a_port_the_same_way(registry):
 
 def test_a_remap_of_one_leaf_only_leaves_the_reader_without_a_writer(registry):
     text = "tree:\n  root: {Sequence: {children: [{Pick: {ports: {choice: /demo/elsewhere}}}, Take]}}\n"
-    found = check_wiring(parse(text, registry), parse_yaml(text, "tree.yaml"), registry)
+    found = check_wiring(parse(text, registry), parse_yaml(text, "tree.yaml"))
     assert len(found) == 1 and f"Take's 'choice' reads {CHOICE}, which nothing in the tree writes" in found[0].message
 
 
 def test_the_type_agreement_check_uses_the_ports_declared_data_types(registry):
     text = "tree:\n  root: {Sequence: {children: [Pick, Label]}}\n"
-    found = check_wiring(parse(text, registry), parse_yaml(text, "tree.yaml"), registry)
+    found = check_wiring(parse(text, registry), parse_yaml(text, "tree.yaml"))
     assert len(found) == 1 and (found[0].line, found[0].column) == (2, 38)  # at Label
     assert f"Label's 'choice' takes {CHOICE} as str, but Pick's 'choice' as float" in found[0].message
 

@@ -127,6 +127,30 @@ def test_defaults(tmp_path):
     assert m.plugins["inspection"] is None
 
 
+def test_a_built_in_member_given_no_config_gets_its_defaults_when_first_read(tmp_path):
+    """quick.yaml names mpc, inspection and the backend without config sections: the loader makes their defaults
+    when something reads them (a run), not while it checks the file."""
+    from earthcut.backends.sim.config import SimConfig  # noqa: PLC0415
+    from earthcut.executive.registry import Registry  # noqa: PLC0415
+    from earthcut.plugins.mpc.config import OsqpMpcConfig  # noqa: PLC0415
+
+    m = load_mission(ROOT / "missions" / "quick.yaml", Registry())
+    mpc, backend = m.plugins["mpc"], m.backend
+    assert "its defaults, not made yet" in repr(mpc) and "its defaults, not made yet" in repr(backend)
+    assert mpc.config == OsqpMpcConfig() and mpc.config is mpc.config
+    assert backend.config == SimConfig()
+    given = load_mission(_written(tmp_path, QUICK.replace("  mpc: osqp\n",
+                                                          "  mpc: {name: osqp, config: {horizon: 4.0}}\n")),
+                         Registry())
+    assert given.plugins["mpc"].config.horizon == 4.0 and "horizon=4.0" in repr(given.plugins["mpc"])
+
+
+def _written(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "quick.yaml"
+    path.write_text(text)
+    return path
+
+
 @pytest.mark.parametrize("inspection", ["none", "None", None])
 def test_no_inspection_plugin(tmp_path, inspection):
     text = QUICK.replace("  inspection: mvs_two_step\n", f"  inspection: {inspection if inspection else 'null'}\n")

@@ -90,3 +90,54 @@ def test_locate_falls_back_to_the_nearest_enclosing_place():
     assert (message.line, message.column) == (2, 6)
     sub = located.sub(("a",))
     assert sub.data == {"b": 1} and sub.value_marks[("b",)] == (2, 6)
+
+
+# ----------------------------------------------------------------------------- libyaml and the pure-Python parser
+
+from pathlib import Path  # noqa: E402
+
+import yaml  # noqa: E402
+
+from earthcut.model import yamlfile  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted(ROOT.glob("missions/**/*.yaml"))  # missions, machines, calibrations, benchmarks
+LOADERS = [yamlfile._PurePythonLoader, *([yamlfile._LibyamlLoader] if yaml.__with_libyaml__ else [])]
+
+
+@pytest.fixture(params=LOADERS, ids=lambda cls: cls.__name__)
+def loader(request, monkeypatch):
+    """parse_yaml on each parser: libyaml's where PyYAML has it (the default), PyYAML's own otherwise."""
+    monkeypatch.setattr(yamlfile, "_BoundedLoader", request.param)
+    return request.param
+
+
+def test_every_shipped_file_reads_the_same_on_both_parsers(monkeypatch):
+    assert len(SHIPPED) > 20
+    for path in SHIPPED:
+        answers = []
+        for cls in LOADERS:
+            monkeypatch.setattr(yamlfile, "_BoundedLoader", cls)
+            located = yamlfile.read_yaml(path)
+            answers.append((located.data, dict(located.key_marks), dict(located.value_marks)))
+        assert all(answer == answers[0] for answer in answers), path
+
+
+def test_a_character_yaml_refuses_is_located_in_characters_after_accented_ones(loader):
+    with pytest.raises(ConfigError) as caught:
+        parse_yaml("name: quick\nsite: ééé\x0c 7\n", "f.yaml")
+    [message] = caught.value.messages
+    assert (message.line, message.column) == (2, 10) and "U+000C" in message.message
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("name: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than 100 deep"),
+    ("a: &a [x, *a]\n", "recursive structure"),
+    ("a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+        f"a{i}: &a{i} [*a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, "
+        f"*a{i - 1}, *a{i - 1}]\n" for i in range(1, 9)), "billion laughs"),
+], ids=["brackets", "recursive", "laughs"])
+def test_both_parsers_refuse_what_would_hang_or_overflow(loader, text, fragment):
+    with pytest.raises(ConfigError) as caught:
+        parse_yaml(text, "f.yaml")
+    assert any(fragment in m.message and m.message.startswith("refused: ") for m in caught.value.messages)

@@ -305,8 +305,7 @@ def wiring(text: str, registry) -> list[tuple[int, int, str]]:
     from earthcut.executive.tree.parse import parse_tree  # noqa: PLC0415
 
     source = xml_tree_source(parse_xml(text, "task.xml"), "task.xml")
-    return [(m.line, m.column, m.message) for m in check_wiring(parse_tree(source, ("tree",), registry), source,
-                                                                  registry)]
+    return [(m.line, m.column, m.message) for m in check_wiring(parse_tree(source, ("tree",), registry), source)]
 
 
 def test_the_hand_written_tree_is_wired(fakes):

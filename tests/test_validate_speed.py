@@ -59,8 +59,9 @@ def test_the_start_up_bench_times_each_command_beside_the_libraries():
 
     figures = measure(1)
     assert set(figures) == {f"cli.{name}_ms{p99}" for name in COMMANDS for p99 in ("", "_p99")} | {
-        "cli.validate_over_libraries", "cli.tree_over_libraries"}
-    assert figures["cli.validate_ms"] > figures["cli.libraries_ms"] > figures["cli.python_ms"] > 0
+        "cli.validate_over_libraries", "cli.tree_over_libraries", "cli.validate_over_check_libraries"}
+    assert figures["cli.validate_ms"] > figures["cli.check_libraries_ms"] > figures["cli.python_ms"] > 0
+    assert figures["cli.tree_ms"] > figures["cli.libraries_ms"] > figures["cli.python_ms"]
 
 
 # ----------------------------------------------------------------------------- workspace and reach, to the bit

@@ -16,14 +16,12 @@ import dataclasses
 import functools
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pydantic
 
-from earthcut.behaviours.context import MissionContext
 from earthcut.model import machine as machine_module
-from earthcut.model.calibration.extrinsics import ExtrinsicsError, load_extrinsics
 from earthcut.model.dump_area import DumpArea
 from earthcut.model.frames import BasePose
 from earthcut.model.grid import GridSpec, HeightMap
@@ -36,13 +34,16 @@ from earthcut.model.yamlfile import (ConfigError, DataPath, Located, LocatedData
                                      read_yaml, validate)
 
 from ..registry import PLUGIN_FAMILIES, Entry, LoadFailed, Registry, UnknownEntry, default_registry
-from ..tree.build import plugin_users
+from ..tree.declared import plugin_users
 from ..tree.default import default_tree_document
 from ..tree.parse import located_at, parse_tree, prefixed
 from ..tree.spec import NodeSpec
 from ..tree.source import tree_file, tree_source
 from ..tree.wiring import check_wiring
 from .schema import Mission, PluginChoice, RectangleRoi
+
+if TYPE_CHECKING:
+    from earthcut.behaviours.context import MissionContext
 
 #: name under which a default tree is reported (it has no file)
 DEFAULT_TREE_FILE = "<default tree>"
@@ -57,16 +58,33 @@ class Selection:
     ``cls`` is the member's class, imported when first asked for: checking a mission needs
     only its config (:meth:`Entry.config_model`), so ``earthcut validate`` never imports a
     solver. It is None when the class fails to load, and ``load_error`` says why.
+
+    ``config`` is the class's Config instance. For one of earthcut's own members that the
+    mission gives no config section, it is the Config's defaults, made when first asked for:
+    checking such a mission imports no config module (every built-in member's defaults
+    validate; tests/test_executive_registry.py checks).
     """
 
-    __slots__ = ("family", "name", "config", "_cls", "_load_error", "_entry")
+    __slots__ = ("family", "name", "_config", "_cls", "_load_error", "_entry", "_defaults_of")
 
     def __init__(self, family: str, name: str, config: Any, cls: Any = None, load_error: str | None = None, *,
-                 entry: Entry | None = None):
+                 entry: Entry | None = None, defaults_of: Entry | None = None):
         self.family, self.name = family, name
-        self.config = config  # the class's Config instance; the raw mapping when its config could not be loaded
+        self._config = config  # the class's Config instance; the raw mapping when its config could not be loaded
+        self._defaults_of = defaults_of  # the entry whose Config's defaults ``config`` is, until first asked for
         self._cls, self._load_error = cls, load_error
         self._entry = entry if cls is None and load_error is None else None  # loads cls on first use
+
+    @property
+    def config(self) -> Any:
+        if self._defaults_of is not None:
+            entry, self._defaults_of = self._defaults_of, None
+            self._config = entry.config_model()()
+        return self._config
+
+    @config.setter
+    def config(self, value: Any) -> None:
+        self._config, self._defaults_of = value, None
 
     def _resolve(self) -> None:
         if self._entry is not None:
@@ -86,7 +104,8 @@ class Selection:
 
     def __repr__(self) -> str:
         cls = "not loaded yet" if self._entry is not None else self._cls
-        return f"Selection({self.family!r}, {self.name!r}, {self.config!r}, cls={cls!r})"
+        config = "its defaults, not made yet" if self._defaults_of is not None else repr(self._config)
+        return f"Selection({self.family!r}, {self.name!r}, {config}, cls={cls!r})"
 
 
 @dataclass
@@ -125,6 +144,8 @@ class LoadedMission:
 
     def context(self) -> MissionContext:
         """A fresh context for this mission's tree: its machine and limits (the runner binds a backend later)."""
+        from earthcut.behaviours.context import MissionContext  # noqa: PLC0415 - a run's, not a check's
+
         return MissionContext(machine=self.machine, limits=self.limits())
 
     def dump_point(self) -> tuple[float, float, float]:
@@ -235,7 +256,7 @@ def load_mission(path: str | Path, registry: Registry | None = None) -> LoadedMi
             warnings.append(located.locate(where, message=f"warning: {failed}; what the base locations can finish "
                                                           f"was not checked"))
     if tree is not None and not errors:
-        warnings.extend(_unchosen_plugins(tree, plugins, located, registry))
+        warnings.extend(_unchosen_plugins(tree, plugins, located))
     if spec.inspection is not None and spec.plugins.inspection is None and is_default:
         warnings.append(located.locate(("inspection",), message="warning: an inspection sweep is set but no "
                                                                  "inspection plugin is chosen (plugins.inspection); "
@@ -335,6 +356,8 @@ def _check_calibration_file(spec: Mission, located: LocatedData, base_dir: Path,
     if not _is_file(file):
         errors.append(located.locate(where, message=f"calibration file not found: {file}"))
         return
+    from earthcut.model.calibration.extrinsics import ExtrinsicsError, load_extrinsics  # noqa: PLC0415 - one file
+
     try:
         load_extrinsics(file, machine)
     except ExtrinsicsError as problem:
@@ -478,9 +501,12 @@ def _select(family: str, name: str, config: dict[str, Any], name_path: DataPath,
             located: LocatedData, registry: Registry, errors: list[Located], warnings: list[Located],
             fill: Any = None) -> Selection | None:
     """The chosen member and its validated config; ``fill(model)`` gives defaults from the mission for what
-    ``config`` leaves out. Only the member's Config model is loaded (its class comes when first used)."""
+    ``config`` leaves out. Only the member's Config model is loaded (its class comes when first used), and for
+    a built-in member given no config, not even that."""
     try:
         entry = registry.entry(family, name)
+        if not config and fill is None and entry.builtin:  # its defaults, made when used (Selection.config)
+            return Selection(family, name, None, entry=entry, defaults_of=entry)
         model = entry.config_model()
     except UnknownEntry as exc:
         errors.append(located.locate(name_path, message=str(exc)))
@@ -506,19 +532,17 @@ def _tree(spec: Mission, located: LocatedData, registry: Registry,
         source = LocatedData(DEFAULT_TREE_FILE, {"tree": default_tree_document(spec)}) if is_default \
             else tree_source(located)  # the tree: section, or the XML file it names
         tree = parse_tree(source, ("tree",), registry)
-        errors.extend(check_wiring(tree, source, registry))  # every required input written, shared keys agree
+        errors.extend(check_wiring(tree, source))  # every required input written, shared keys agree
         return tree, is_default
     except ConfigError as exc:
         errors.extend(exc.messages)
         return None, is_default
 
 
-def _unchosen_plugins(tree: NodeSpec, plugins: dict[str, Selection | None], located: LocatedData,
-                      registry: Registry) -> list[Located]:
+def _unchosen_plugins(tree: NodeSpec, plugins: dict[str, Selection | None], located: LocatedData) -> list[Located]:
     """Warn when the tree has leaves that call a plugin slot the mission leaves empty."""
     warnings = []
-    leaves = ((registry.entry("behaviours", node.kind).try_load(), node.name)
-              for node in tree.walk() if node.config is not None)  # config: leaves only
+    leaves = ((node.leaf, node.name) for node in tree.walk() if node.leaf is not None)
     for family, names in sorted(plugin_users(leaves).items()):
         if plugins.get(family) is None:
             where = ("plugins", family) if _exists(located, ("plugins", family)) else ("plugins",)

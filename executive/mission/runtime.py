@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import py_trees
 
 from earthcut.backends.base import SiteSetup
 from earthcut.behaviours import keys
@@ -62,6 +61,8 @@ def calibration_settings(mission: LoadedMission) -> Calibration:
 
 def seed_blackboard(mission: LoadedMission) -> None:
     """Write the mission's data where the leaves' ports expect it (see :mod:`earthcut.behaviours.keys`)."""
+    import py_trees  # noqa: PLC0415 - a run's: the module's volumes and shares are a check's too (validate)
+
     spec = mission.spec
     values = {
         keys.BASE_LOCATIONS: mission.base_poses(),

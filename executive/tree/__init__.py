@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 #: exported name -> the submodule that defines it
 _MODULE_OF = {
-    "BuiltTree": "build", "UnbuiltLeaf": "build", "build_tree": "build",
+    "BuiltTree": "build", "UnbuiltLeaf": "declared", "build_tree": "build",
     "default_tree_document": "default",
     "parse_tree": "parse",
     "describe": "serialise", "tree_document": "serialise", "tree_yaml": "serialise",
@@ -40,7 +40,8 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:
-    from .build import BuiltTree, UnbuiltLeaf, build_tree
+    from .build import BuiltTree, build_tree
+    from .declared import UnbuiltLeaf
     from .default import default_tree_document
     from .parse import parse_tree
     from .serialise import describe, tree_document, tree_yaml

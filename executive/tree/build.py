@@ -7,9 +7,7 @@ tree can be written back to YAML.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
 
 from py_trees.behaviour import Behaviour
 
@@ -17,23 +15,9 @@ from earthcut.behaviours.context import MissionContext
 from earthcut.behaviours.leaf import Leaf
 
 from ..registry import Registry, default_registry
+from .declared import UnbuiltLeaf, plugin_users, unbuilt
 from .nodes import NODE_TYPES
 from .spec import NodeSpec
-
-
-@dataclass(frozen=True)
-class UnbuiltLeaf:
-    """A leaf in the tree whose behaviour is not built yet."""
-
-    kind: str
-    name: str
-    issue: str
-    where: str  # FILE:LINE:COL of the node ("" in a generated tree)
-
-    def __str__(self) -> str:
-        kind = f" ({self.kind})" if self.kind != self.name.rstrip("?") else ""
-        where = f"{self.where}: " if self.where else ""
-        return f"{where}{self.name}{kind}: not built yet (issue: {self.issue})"
 
 
 @dataclass
@@ -48,17 +32,6 @@ class BuiltTree:
         return set(plugin_users((type(leaf), leaf.name) for leaf in self.leaves))
 
 
-def plugin_users(leaves: Iterable[tuple[Any, str]]) -> dict[str, list[str]]:
-    """Plugin slot -> names of the leaves that call it (each name once), from (leaf class, node name) pairs."""
-    users: dict[str, list[str]] = {}
-    for cls, name in leaves:
-        for family in getattr(cls, "requires", ()):
-            names = users.setdefault(family, [])
-            if name not in names:
-                names.append(name)
-    return users
-
-
 def build_tree(spec: NodeSpec, context: MissionContext | None = None, registry: Registry | None = None) -> BuiltTree:
     """py_trees behaviours for ``spec``; leaves are looked up by name in the registry."""
     registry = registry or default_registry()
@@ -66,18 +39,6 @@ def build_tree(spec: NodeSpec, context: MissionContext | None = None, registry: 
     built = BuiltTree(root=None, context=context)  # type: ignore[arg-type]
     built.root = _build(spec, context, registry, built)
     return built
-
-
-def unbuilt_leaves(spec: NodeSpec, registry: Registry | None = None) -> list[UnbuiltLeaf]:
-    """The leaves of ``spec`` not built yet, in the order :func:`build_tree` lists them, without building the tree
-    (``earthcut validate`` says how many; constructing every behaviour is a run's work)."""
-    registry = registry or default_registry()
-    leaves = ((node, registry.load("behaviours", node.kind)) for node in spec.walk() if node.kind not in NODE_TYPES)
-    return [_unbuilt(node, cls) for node, cls in leaves if not cls.built()]
-
-
-def _unbuilt(spec: NodeSpec, cls: type[Leaf]) -> UnbuiltLeaf:
-    return UnbuiltLeaf(spec.kind, spec.name, cls.issue or "", spec.where)
 
 
 def _build(spec: NodeSpec, context: MissionContext, registry: Registry, built: BuiltTree) -> Behaviour:
@@ -92,6 +53,6 @@ def _build(spec: NodeSpec, context: MissionContext, registry: Registry, built: B
                    kind=spec.kind)
         built.leaves.append(node)
         if not cls.built():
-            built.unbuilt.append(_unbuilt(spec, cls))
+            built.unbuilt.append(unbuilt(spec, cls))
     node.earthcut_subtree = spec.subtree
     return node

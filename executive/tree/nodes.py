@@ -1,95 +1,29 @@
-"""The composites and decorators of the YAML tree format: their attributes and py_trees classes.
+"""The composites and decorators of the YAML tree format: their py_trees classes.
 
-A node is written ``{Type: {attributes}}``. Each type here has a pydantic model of its
-attributes (so a typo gets a did-you-mean at its line), knows how to build its py_trees
-behaviour, and how to read the attributes back from a built behaviour (for
-serialisation and the round-trip test). Leaves are not here: they are registered
-behaviours (:mod:`earthcut.executive.registry`).
+Each type pairs its attributes (the pydantic models of :mod:`.node_attrs`, which parsing a
+tree needs alone) with how to build its py_trees behaviour and how to read the attributes
+back from a built behaviour (for serialisation and the round-trip test). Leaves are not
+here: they are registered behaviours (:mod:`earthcut.executive.registry`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal
+from typing import Any
 
 import py_trees
 from py_trees.behaviour import Behaviour
 from py_trees.common import OneShotPolicy, ParallelPolicy
-from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from earthcut.behaviours.context import MissionContext
 from earthcut.behaviours.flow import ConditionGuard, MachineTimeout
 
+from .node_attrs import (FLOW_NODES, CompositeAttrs, DecoratorAttrs, EternalGuardAttrs, ForEachAttrs,
+                         OneShotAttrs, ParallelAttrs, RepeatAttrs, RetryAttrs, TimeoutAttrs, _Attrs, is_composite)
+
 decorators = py_trees.decorators
 composites = py_trees.composites
-
-
-class _Attrs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    name: str | None = Field(None, description="shown in displays and reports; default: the node type")
-
-
-class CompositeAttrs(_Attrs):
-    memory: bool = Field(True, description="resume at the running child (true) or restart from the first each tick")
-    children: list[Any] = Field(min_length=1)
-
-
-class ParallelAttrs(_Attrs):
-    policy: Literal["success_on_all", "success_on_one", "success_on_selected"] = "success_on_all"
-    synchronise: bool = Field(True, description="do not re-tick children that already succeeded")
-    selected: list[str] = Field(default_factory=list, description="child names, for success_on_selected")
-    children: list[Any] = Field(min_length=1)
-
-    @model_validator(mode="after")
-    def _selection(self) -> "ParallelAttrs":
-        if self.policy == "success_on_selected" and not self.selected:
-            raise ValueError("policy success_on_selected needs 'selected': the names of the children that must succeed")
-        if self.policy != "success_on_selected" and self.selected:
-            raise ValueError(f"'selected' applies to policy success_on_selected only (policy is {self.policy})")
-        return self
-
-
-class DecoratorAttrs(_Attrs):
-    child: Any
-
-
-#: mission ``executive`` limits a decorator's count may name instead of a number (it then follows the mission)
-MISSION_LIMITS = ("max_dig_cycles", "max_inspections")
-
-
-class RetryAttrs(DecoratorAttrs):
-    num_failures: Annotated[int, Field(ge=1)] | Literal["max_dig_cycles", "max_inspections"] = Field(
-        description="failures allowed before the decorator fails: a number, or the name of the mission's "
-                    "executive limit to take it from")
-
-
-class RepeatAttrs(DecoratorAttrs):
-    num_success: int = Field(ge=-1, description="successes needed (-1: repeat until failure)")
-
-    @model_validator(mode="after")
-    def _not_zero(self) -> "RepeatAttrs":
-        if self.num_success == 0:
-            raise ValueError("num_success must be at least 1 (or -1 to repeat until failure)")
-        return self
-
-
-class TimeoutAttrs(DecoratorAttrs):
-    duration: float = Field(gt=0, description="machine time the child may run [s]")
-
-
-class ForEachAttrs(DecoratorAttrs):
-    source: str = Field(description="blackboard key of the list to iterate")
-    target: str = Field(description="blackboard key each item is written to before the child runs")
-
-
-class OneShotAttrs(DecoratorAttrs):
-    policy: Literal["on_completion", "on_successful_completion"] = "on_completion"
-
-
-class EternalGuardAttrs(DecoratorAttrs):
-    conditions: list[Any] = Field(min_length=1, description="condition leaves, all checked before every tick")
 
 
 Children = list[Behaviour]
@@ -108,7 +42,7 @@ class NodeType:
 
     @property
     def is_composite(self) -> bool:
-        return issubclass(self.attrs, (CompositeAttrs, ParallelAttrs))
+        return is_composite(self.attrs)
 
 
 def _parallel(name: str, a: dict[str, Any], children: Children, _: Children, __: MissionContext) -> Behaviour:
@@ -194,9 +128,8 @@ NODE_TYPES: dict[str, NodeType] = {t.name: t for t in [
     _plain(decorators.PassThrough, "the child's status unchanged"),
 ]}
 
-#: the reference to a named subtree: ``{Subtree: NAME}``
-SUBTREE = "Subtree"
-
+assert list(NODE_TYPES) == list(FLOW_NODES), "node_attrs.FLOW_NODES and NODE_TYPES name the same types in order"
+assert all(t.attrs is FLOW_NODES[name] for name, t in NODE_TYPES.items())
 
 _BY_CLASS: dict[type[Behaviour], NodeType] = {t.cls: t for t in NODE_TYPES.values()}
 

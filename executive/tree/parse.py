@@ -19,9 +19,11 @@ Format (BehaviorTree.CPP-like, one mapping per node)::
         Preflight:
           Sequence: {children: [BackendHealthy, CalibrationLoaded]}
 
-Composites and decorators are those of :mod:`.nodes`; any other type is a leaf
+Composites and decorators are those of :mod:`.node_attrs`; any other type is a leaf
 registered under ``earthcut.behaviours``, whose parameters are validated against its
-``Config`` model and whose ``ports`` map port names to blackboard keys.
+``Config`` model and whose ``ports`` map port names to blackboard keys. A leaf is checked
+against what it declares (:meth:`Registry.leaf_model`), so parsing imports only the
+``Config`` of a leaf the tree gives parameters.
 """
 
 from __future__ import annotations
@@ -32,11 +34,11 @@ from typing import Any
 
 import pydantic
 
-from earthcut.behaviours.leaf import Leaf
 from earthcut.model.yamlfile import ConfigError, DataPath, Located, LocatedData, validate
 
+from ..leaf_model import LeafModel, NotALeaf
 from ..registry import LoadFailed, Registry, UnknownEntry
-from .nodes import NODE_TYPES, SUBTREE
+from .node_attrs import FLOW_NODES, SUBTREE, is_composite
 from .spec import NodeSpec
 
 _LEAF_KEYS = ("name", "ports")
@@ -103,7 +105,7 @@ class TreeParser:
         return value
 
     def _known_types(self) -> list[str]:
-        return [*NODE_TYPES, SUBTREE, *self.registry.names("behaviours")]
+        return [*FLOW_NODES, SUBTREE, *self.registry.names("behaviours")]
 
     def _check_subtree_names(self) -> None:
         known = self._known_types()
@@ -146,7 +148,7 @@ class TreeParser:
 
         if kind == SUBTREE:
             return self.subtree(path, attrs_path, attrs, stack)
-        if kind in NODE_TYPES:
+        if kind in FLOW_NODES:
             return self.flow_node(kind, path, attrs_path, attrs, stack)
         return self.leaf(kind, path, attrs_path, attrs)
 
@@ -173,15 +175,15 @@ class TreeParser:
 
     def flow_node(self, kind: str, path: DataPath, attrs_path: DataPath, attrs: Any,
                   stack: tuple[str, ...]) -> NodeSpec | None:
-        node_type = NODE_TYPES[kind]
+        attrs_model = FLOW_NODES[kind]
         if attrs is None or isinstance(attrs, str):
-            needed = "children: [...]" if node_type.is_composite else "child: {...}"
+            needed = "children: [...]" if is_composite(attrs_model) else "child: {...}"
             self.error(attrs_path, f"{kind} needs its attributes ({needed})")
             return None
         if not isinstance(attrs, dict):
             self.error(attrs_path, f"the attributes of {kind} must be a mapping (got {attrs!r})")
             return None
-        model = self._attrs(node_type.attrs, attrs_path, attrs)
+        model = self._attrs(attrs_model, attrs_path, attrs)
         spec = NodeSpec(kind, (model.name if model else None) or kind, path=path, where=self._where(path))
         if model is None:
             # still look inside for more mistakes, as far as the structure allows
@@ -221,53 +223,67 @@ class TreeParser:
 
     def _check_conditions(self, spec: NodeSpec, attrs_path: DataPath) -> None:
         for i, condition in enumerate(spec.conditions):
-            if condition.kind in NODE_TYPES or not self._is_condition_leaf(condition.kind):
+            if condition.kind in FLOW_NODES or not self._is_condition_leaf(condition.kind):
                 self.error(attrs_path + ("conditions", i),
                            f"EternalGuard conditions must be condition leaves (checks such as EstopClear); "
                            f"{condition.kind!r} is not one")
 
     def _is_condition_leaf(self, kind: str) -> bool:
-        cls = self.registry.entry("behaviours", kind).try_load()
-        return isinstance(cls, type) and issubclass(cls, Leaf) and cls.condition
+        try:
+            return self.registry.leaf_model(kind).condition
+        except (UnknownEntry, LoadFailed, NotALeaf):
+            return False
 
     def leaf(self, kind: str, path: DataPath, attrs_path: DataPath, attrs: Any) -> NodeSpec | None:
         try:
-            cls = self.registry.load("behaviours", kind)
+            model = self.registry.leaf_model(kind)
         except UnknownEntry:
             self._unknown_type(kind, attrs_path)
             return None
-        except LoadFailed as exc:
+        except (LoadFailed, NotALeaf) as exc:
             self.error(path, str(exc))
-            return None
-        if not (isinstance(cls, type) and issubclass(cls, Leaf)):
-            self.error(path, f"behaviour {kind!r} is registered but is not an earthcut leaf ({cls!r})")
             return None
         if attrs is None:
             attrs = {}
         if not isinstance(attrs, dict):
             self.error(attrs_path, f"the parameters of {kind} must be a mapping (got {attrs!r})")
             return None
-        name = attrs.get("name", cls.default_name())
+        name = attrs.get("name", model.default_name())
         if not isinstance(name, str) or not name:
             self.error(attrs_path + ("name",), f"a node name must be a non-empty string (got {name!r})")
             return None
-        ports = self._ports(cls, attrs, attrs_path)
+        ports = self._ports(model, attrs, attrs_path)
         params = {k: v for k, v in attrs.items() if k not in _LEAF_KEYS}
-        config = self._attrs(cls.Config, attrs_path, params)
-        if config is None or ports is None:
+        config = None
+        if params or model.needs_parameters:  # else its defaults, when first asked for (NodeSpec.config)
+            config = self._config(kind, model, path, attrs_path, params)
+            if config is None:
+                return None
+        if ports is None:
             return None
-        return NodeSpec(kind, name, params=params, config=config, ports=ports, path=path, where=self._where(path))
+        return NodeSpec(kind, name, params=params, _config=config, ports=ports, path=path, where=self._where(path),
+                        leaf=model)
 
-    def _ports(self, cls: type[Leaf], attrs: dict[str, Any], attrs_path: DataPath) -> dict[str, str] | None:
+    def _config(self, kind: str, model: LeafModel, path: DataPath, attrs_path: DataPath,
+                params: dict[str, Any]) -> Any:
+        """``params`` validated against the leaf's Config (None, the mistakes recorded, where they do not pass)."""
+        try:
+            config_model = model.config_model()
+        except Exception as exc:  # noqa: BLE001 - its module fails to import: said as the registry says it
+            self.error(path, str(LoadFailed("behaviours", kind, f"{type(exc).__name__}: {exc}")))
+            return None
+        return self._attrs(config_model, attrs_path, params)
+
+    def _ports(self, leaf: LeafModel, attrs: dict[str, Any], attrs_path: DataPath) -> dict[str, str] | None:
         ports = attrs.get("ports", {}) or {}
         if not isinstance(ports, dict):
             self.error(attrs_path + ("ports",), f"ports must map port names to blackboard keys (got {ports!r})")
             return None
         ok = True
-        known = cls.port_names()
+        known = leaf.port_names()
         for port, key in ports.items():
             if port not in known:
-                message = f"{cls.__name__} has no port {port!r}"
+                message = f"{leaf.class_name} has no port {port!r}"
                 close = difflib.get_close_matches(str(port), known, n=1, cutoff=0.6)
                 message += f"; did you mean {close[0]!r}?" if close else (
                     f"; its ports: {', '.join(known)}" if known else "; it has no ports")
@@ -285,7 +301,7 @@ class TreeParser:
         close = difflib.get_close_matches(kind, known, n=1, cutoff=0.6)
         if close:
             message += f"; did you mean {close[0]!r}?"
-        message += (f" (composites and decorators: {', '.join(NODE_TYPES)}, {SUBTREE}; "
+        message += (f" (composites and decorators: {', '.join(FLOW_NODES)}, {SUBTREE}; "
                     f"installed leaves: {', '.join(self.registry.names('behaviours'))})")
         self.error(path, message, key=True)
 

@@ -22,7 +22,8 @@ from pydantic.fields import FieldInfo
 from earthcut.behaviours.flow import ConditionGuard
 from earthcut.behaviours.leaf import Leaf
 
-from .nodes import SUBTREE, NodeType, node_type_of
+from .node_attrs import SUBTREE
+from .nodes import NodeType, node_type_of
 
 
 def _is_degrees(info: FieldInfo | Any) -> bool:

@@ -8,12 +8,12 @@ and ``target`` are blackboard keys, written ``{key}`` like a leaf's ports.
 
 from __future__ import annotations
 
-from .nodes import NODE_TYPES
+from .node_attrs import FLOW_NODES
 
 #: the XML tag of a node type
-XML_TAG: dict[str, str] = {name: {"Selector": "Fallback"}.get(name, name) for name in NODE_TYPES}
+XML_TAG: dict[str, str] = {name: {"Selector": "Fallback"}.get(name, name) for name in FLOW_NODES}
 #: node type of each tag read (both spellings of a Selector)
-TYPE_OF_TAG: dict[str, str] = {**{tag: name for name, tag in XML_TAG.items()}, **{name: name for name in NODE_TYPES}}
+TYPE_OF_TAG: dict[str, str] = {**{tag: name for name, tag in XML_TAG.items()}, **{name: name for name in FLOW_NODES}}
 #: attributes of a node type that are blackboard keys
 KEY_ATTRIBUTES: dict[str, tuple[str, ...]] = {"ForEach": ("source", "target")}
 #: a subtree used in a tree (BehaviorTree.CPP's tag)

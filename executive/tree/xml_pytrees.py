@@ -77,7 +77,8 @@ from earthcut.behaviours.leaf import Leaf
 from earthcut.model.yamlfile import ConfigError, read_text
 
 from ..registry import Registry, default_registry
-from .build import BuiltTree, UnbuiltLeaf
+from .build import BuiltTree
+from .declared import UnbuiltLeaf
 from .nodes import NODE_TYPES, NodeType
 from .serialise import describe
 from .xml_names import SUBTREE_ATTRIBUTES, SUBTREE_TAG, TYPE_OF_TAG

@@ -36,7 +36,7 @@ from py_trees.parsers.behaviour_tree_xml import get_absolute_reference
 from earthcut.model.yamlfile import ConfigError, DataPath, Located, LocatedData
 
 from ..registry import Registry
-from .nodes import NODE_TYPES
+from .node_attrs import FLOW_NODES, is_composite
 from .parse import MAX_TREE_NODES, parse_tree
 from .spec import NodeSpec
 from .xml_names import KEY_ATTRIBUTES, SUBTREE_ATTRIBUTES, SUBTREE_TAG, TYPE_OF_TAG
@@ -211,7 +211,7 @@ class _Reader:
             else:  # YAML text; Parallel's selected also a name, or names;separated;so
                 attrs[name] = flow_value(name, text)
         children = element.children
-        if NODE_TYPES[kind].is_composite:
+        if is_composite(FLOW_NODES[kind]):
             self.mark(attrs_path + ("children",), element.position)
             attrs["children"] = [self.node(c, attrs_path + ("children", i), scope, stack)
                                  for i, c in enumerate(children)]

@@ -16,7 +16,8 @@ from typing import Any
 from py_trees.behaviour import Behaviour
 
 from ..registry import Registry
-from .nodes import NODE_TYPES, SUBTREE
+from .node_attrs import SUBTREE
+from .nodes import NODE_TYPES
 from .serialise import tree_document
 from .xml_names import KEY_ATTRIBUTES, SUBTREE_TAG, XML_TAG
 from .xml_values import key_text, value_text
