@@ -7,7 +7,7 @@ remapped per leaf in a mission's ``tree:`` section.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 # Written by the executive before the first tick (from the mission file).
 BASE_LOCATIONS = "/mission/base_locations"  #: list[BasePose], in visiting order
@@ -57,4 +57,14 @@ def _types() -> dict[str, Any]:
             EXTRINSICS: Extrinsics}
 
 
-TYPES: dict[str, Any] = _types()
+def __getattr__(name: str) -> Any:
+    """``TYPES`` (the data type of each key), made when first read (PEP 562): its types come from the model's
+    messages, extrinsics and zones, which a check of a tree that only names the keys does not need."""
+    if name == "TYPES":
+        types = globals()["TYPES"] = _types()
+        return types
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+if TYPE_CHECKING:
+    TYPES: dict[str, Any]

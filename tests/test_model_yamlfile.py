@@ -112,6 +112,11 @@ def loader(request, monkeypatch):
     return request.param
 
 
+@pytest.mark.skipif(not yaml.__with_libyaml__, reason="PyYAML built without libyaml")
+def test_libyaml_reads_the_files():
+    assert yamlfile._BoundedLoader is yamlfile._LibyamlLoader
+
+
 def test_every_shipped_file_reads_the_same_on_both_parsers(monkeypatch):
     assert len(SHIPPED) > 20
     for path in SHIPPED:

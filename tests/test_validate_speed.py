@@ -54,6 +54,28 @@ def test_validate_reads_one_blas_thread_and_still_answers():
     assert found["rc"] == 0 and ": ok: mission 'quick'" in found["out"] and found["blas"] == "1"
 
 
+def test_validate_builds_its_models_without_reading_a_c_builtin_s_signature():
+    """pydantic reads the signature of every validator and default factory when it builds a model; for a C builtin
+    (``math.radians``, ``list``) Python tokenizes its text signature: 0.4 ms each, 7 ms more for the first (the
+    tokenizer's patterns). The models validate builds name Python functions instead (``units.to_radians``)."""
+    code = ("import inspect, io, json, contextlib, sys\n"
+            "seen = []\n"
+            "original = inspect._signature_fromstr\n"
+            "def spy(cls, obj, *rest, **kw):\n"
+            "    seen.append(repr(obj))\n"
+            "    return original(cls, obj, *rest, **kw)\n"
+            "inspect._signature_fromstr = spy\n"
+            "from earthcut.executive.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    rc = main(['validate', sys.argv[1]])\n"
+            "print('\\nRESULT ' + json.dumps({'rc': rc, 'builtins': seen}))")
+    result = subprocess.run([sys.executable, "-c", code, str(QUICK)], capture_output=True, text=True, timeout=300,
+                            cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    found = json.loads(result.stdout.rpartition("\nRESULT ")[2])
+    assert found == {"rc": 0, "builtins": []}
+
+
 def test_the_start_up_bench_times_each_command_beside_the_libraries():
     from earthcut.bench.cli import COMMANDS, measure
 

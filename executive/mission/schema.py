@@ -9,7 +9,6 @@ checks each value on its own.
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationInfo, field_validator,
@@ -19,7 +18,7 @@ from earthcut.model.dump_area import PILE_CLEARANCE
 from earthcut.model.georeference import Georeference
 from earthcut.model.machine_file import MachineSpec
 from earthcut.model.terrain import TerrainSpec
-from earthcut.model.units import degrees
+from earthcut.model.units import degrees, to_radians
 
 from .zones import Zones
 
@@ -43,7 +42,7 @@ def _yaw_in_range(value: float) -> float:
 
 #: a crawler heading: degrees in the file within YAW_RANGE, radians once loaded
 Yaw = Annotated[float, Field(json_schema_extra={"unit": "deg", "minimum": YAW_RANGE[0], "maximum": YAW_RANGE[1]}),
-                AfterValidator(_yaw_in_range), AfterValidator(math.radians)]
+                AfterValidator(_yaw_in_range), AfterValidator(to_radians)]
 
 #: radius of a dump area a mission does not size [m]: a 1.27 m^3 bucket's load piles about 1.1 m wide at
 #: the angle of repose, so this holds two or three loads; size it for the mission's cut

@@ -75,12 +75,11 @@ class BuriedServiceSpec(_Strict):
 class Zones(_Strict):
     """Where the machine must not go: exclusion zones, overhead lines, buried services."""
 
-    exclusion: list[ExclusionZoneSpec] = Field(default_factory=list, description="polygons no part enters or swings "
-                                                                                 "over")
-    overhead_lines: list[OverheadLineSpec] = Field(default_factory=list, description="lines no part comes within "
-                                                                                     "clearance of")
-    buried_services: list[BuriedServiceSpec] = Field(default_factory=list, description="polygons the bucket stays "
-                                                                                       "above a depth over")
+    # ``[]`` rather than ``default_factory=list``: pydantic copies a mutable default for each instance, and reads a
+    # factory's signature when the model is built (a C builtin's by tokenizing its text: 8 ms of a first one)
+    exclusion: list[ExclusionZoneSpec] = Field([], description="polygons no part enters or swings over")
+    overhead_lines: list[OverheadLineSpec] = Field([], description="lines no part comes within clearance of")
+    buried_services: list[BuriedServiceSpec] = Field([], description="polygons the bucket stays above a depth over")
 
     @model_validator(mode="after")
     def _unique_names(self) -> "Zones":

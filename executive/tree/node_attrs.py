@@ -27,7 +27,7 @@ class CompositeAttrs(_Attrs):
 class ParallelAttrs(_Attrs):
     policy: Literal["success_on_all", "success_on_one", "success_on_selected"] = "success_on_all"
     synchronise: bool = Field(True, description="do not re-tick children that already succeeded")
-    selected: list[str] = Field(default_factory=list, description="child names, for success_on_selected")
+    selected: list[str] = Field([], description="child names, for success_on_selected")  # copied per instance
     children: list[Any] = Field(min_length=1)
 
     @model_validator(mode="after")
