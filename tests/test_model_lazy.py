@@ -45,3 +45,32 @@ def test_a_mission_check_imports_no_vision_or_registration_library():
             "('cv2', 'kiss_icp', 'matplotlib') or m.startswith('scipy.ndimage'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert json.loads(out.strip().splitlines()[-1]) == []
+
+
+def test_a_package_s_lazy_exports_come_from_their_modules_when_first_read():
+    """executive/tree and plugins/mapping export their names through lazy_exports (PEP 562)."""
+    import json  # noqa: PLC0415
+    import subprocess  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+
+    code = ("import json, sys\n"
+            "import earthcut.plugins.mapping as package\n"
+            "before = 'earthcut.plugins.mapping.base' in sys.modules\n"
+            "plugin = package.MappingPlugin\n"
+            "print(json.dumps([before, plugin.__module__, 'MappingPlugin' in vars(package), "
+            "'UpdateStats' in dir(package)]))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout) == [False, "earthcut.plugins.mapping.base", True, True]
+
+    import earthcut.plugins.mapping as mapping  # noqa: PLC0415
+
+    for name, module in mapping._MODULE_OF.items():
+        assert getattr(mapping, name).__module__ == f"earthcut.plugins.mapping.{module}"
+    assert sorted(mapping._MODULE_OF) == sorted(mapping.__all__)
+    try:
+        mapping.no_such_name  # noqa: B018
+    except AttributeError as missing:
+        assert "earthcut.plugins.mapping" in str(missing)
+    else:
+        raise AssertionError("an unknown name must raise AttributeError")

@@ -40,17 +40,23 @@ def test_importing_the_command_line_imports_no_numpy_so_one_blas_thread_takes_ef
     assert not [m for m in found if m.split(".")[0] in NOT_BEFORE_MAIN or m in NOT_BEFORE_MAIN]
 
 
+def _validate_quick(before: str, result: str) -> dict:
+    """``earthcut validate missions/quick.yaml`` in a fresh interpreter: ``before`` runs first, then main(), its
+    stdout kept in ``out``; ``result`` (an expression over ``rc``, ``out`` and what ``before`` defined) comes
+    back."""
+    code = (f"import contextlib, io, json, sys\n{before}from earthcut.executive.cli import main\nout = io.StringIO()\n"
+            f"with contextlib.redirect_stdout(out):\n    rc = main(['validate', sys.argv[1]])\n"
+            f"print('\\nRESULT ' + json.dumps({result}))")
+    done = subprocess.run([sys.executable, "-c", code, str(QUICK)], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.rpartition("\nRESULT ")[2])
+
+
 def test_validate_reads_one_blas_thread_and_still_answers():
     """main() sets OPENBLAS_NUM_THREADS before numpy is first imported (when the parser is built)."""
-    code = ("import json, os, sys, io, contextlib\nos.environ.pop('OPENBLAS_NUM_THREADS', None)\n"
-            "from earthcut.executive.cli import main\nout = io.StringIO()\n"
-            "with contextlib.redirect_stdout(out):\n    rc = main(['validate', sys.argv[1]])\n"
-            "print('\\nRESULT ' + json.dumps({'rc': rc, 'out': out.getvalue(), "
-            "'blas': os.environ.get('OPENBLAS_NUM_THREADS')}))")
-    result = subprocess.run([sys.executable, "-c", code, str(QUICK)], capture_output=True, text=True, timeout=300,
-                            cwd=ROOT)
-    assert result.returncode == 0, result.stderr
-    found = json.loads(result.stdout.rpartition("\nRESULT ")[2])
+    found = _validate_quick("import os\nos.environ.pop('OPENBLAS_NUM_THREADS', None)\n",
+                            "{'rc': rc, 'out': out.getvalue(), 'blas': os.environ.get('OPENBLAS_NUM_THREADS')}")
     assert found["rc"] == 0 and ": ok: mission 'quick'" in found["out"] and found["blas"] == "1"
 
 
@@ -58,21 +64,11 @@ def test_validate_builds_its_models_without_reading_a_c_builtin_s_signature():
     """pydantic reads the signature of every validator and default factory when it builds a model; for a C builtin
     (``math.radians``, ``list``) Python tokenizes its text signature: 0.4 ms each, 7 ms more for the first (the
     tokenizer's patterns). The models validate builds name Python functions instead (``units.to_radians``)."""
-    code = ("import inspect, io, json, contextlib, sys\n"
-            "seen = []\n"
-            "original = inspect._signature_fromstr\n"
-            "def spy(cls, obj, *rest, **kw):\n"
-            "    seen.append(repr(obj))\n"
-            "    return original(cls, obj, *rest, **kw)\n"
-            "inspect._signature_fromstr = spy\n"
-            "from earthcut.executive.cli import main\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    rc = main(['validate', sys.argv[1]])\n"
-            "print('\\nRESULT ' + json.dumps({'rc': rc, 'builtins': seen}))")
-    result = subprocess.run([sys.executable, "-c", code, str(QUICK)], capture_output=True, text=True, timeout=300,
-                            cwd=ROOT)
-    assert result.returncode == 0, result.stderr
-    found = json.loads(result.stdout.rpartition("\nRESULT ")[2])
+    found = _validate_quick("import inspect\nseen = []\noriginal = inspect._signature_fromstr\n"
+                            "def spy(cls, obj, *rest, **kw):\n"
+                            "    seen.append(repr(obj))\n"
+                            "    return original(cls, obj, *rest, **kw)\n"
+                            "inspect._signature_fromstr = spy\n", "{'rc': rc, 'builtins': seen}")
     assert found == {"rc": 0, "builtins": []}
 
 

@@ -7,8 +7,9 @@ YAML tree (``earthcut validate``) then imports neither the XML reader nor the wr
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from earthcut.model.lazy import lazy_exports
 
 #: exported name -> the submodule that defines it
 _MODULE_OF = {
@@ -27,17 +28,7 @@ __all__ = ["BuiltTree", "NodeSpec", "UnbuiltLeaf", "build_tree", "check_wiring",
            "parse_tree", "parse_xml_tree", "read_xml_tree", "stop_tree", "tree_document", "tree_xml", "tree_yaml"]
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
-    globals()[name] = value  # read from the module from now on
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
-
+__getattr__, __dir__ = lazy_exports(__name__, _MODULE_OF)
 
 if TYPE_CHECKING:
     from .build import BuiltTree, build_tree

@@ -9,8 +9,9 @@ reads the plugin's config (:mod:`.config`) without the protocol's query and resu
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from earthcut.model.lazy import lazy_exports
 
 #: exported name -> the submodule that defines it
 _MODULE_OF = {"MappingPlugin": "base", "KalmanGridConfig": "config", "ErrorStats": "results", "Profile": "results",
@@ -19,17 +20,7 @@ _MODULE_OF = {"MappingPlugin": "base", "KalmanGridConfig": "config", "ErrorStats
 __all__ = ["ErrorStats", "KalmanGridConfig", "MappingPlugin", "Profile", "UpdateStats"]
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
-    globals()[name] = value  # read from the module from now on
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
-
+__getattr__, __dir__ = lazy_exports(__name__, _MODULE_OF)
 
 if TYPE_CHECKING:
     from .base import MappingPlugin
