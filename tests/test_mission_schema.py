@@ -319,3 +319,15 @@ def test_a_dump_site_is_a_disc_or_a_polygon_that_the_blackboard_gets_as_an_area(
         "{vertices: [[2, -4], [4, -4], [4, -6], [2, -6]], release_height: 2.0, max_pile_height: 1.2}"),
         "square.yaml").dump_area()
     assert square.centre == pytest.approx((3.0, -5.0)) and square.max_pile_height == 1.2
+
+
+def test_empty_list_defaults_are_each_instance_s_own():
+    """The zones' and Parallel's lists default to ``[]`` (not a factory: builds without reading a C builtin's
+    signature); pydantic copies the default, so no two sections share one."""
+    from earthcut.executive.mission.zones import Zones  # noqa: PLC0415
+    from earthcut.executive.tree.node_attrs import ParallelAttrs  # noqa: PLC0415
+
+    first, second = Zones(), Zones()
+    assert first.exclusion == [] and first.exclusion is not second.exclusion
+    assert first.buried_services is not second.buried_services and first.overhead_lines is not second.overhead_lines
+    assert ParallelAttrs(children=[1]).selected is not ParallelAttrs(children=[1]).selected
