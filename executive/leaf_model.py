@@ -24,18 +24,21 @@ from typing import Any
 UNTYPED = ("builtins.object", "typing.Any")
 
 
+def _plain_class(data_type: Any) -> bool:
+    """A class, not a generic alias such as ``list[BasePose]`` (which passes for a class in Python 3.11)."""
+    return isinstance(data_type, type) and not getattr(data_type, "__args__", None)
+
+
 def type_id(data_type: Any) -> str:
     """The full name of a port's data type: ``module.qualname`` for a class, the repr for the rest
     (``list[earthcut.model.frames.BasePose]``, ``typing.Any``)."""
-    if isinstance(data_type, type) and not getattr(data_type, "__args__", None):
-        return f"{data_type.__module__}.{data_type.__qualname__}"
-    return repr(data_type)
+    return f"{data_type.__module__}.{data_type.__qualname__}" if _plain_class(data_type) else repr(data_type)
 
 
 def type_label(data_type: Any) -> str:
     """A data type as messages show it: the class name, or the generic without its packages
     (``list[frames.BasePose]``)."""
-    if isinstance(data_type, type) and not getattr(data_type, "__args__", None):
+    if _plain_class(data_type):
         return data_type.__name__
     return str(data_type).replace("typing.", "").replace("earthcut.model.", "")
 

@@ -55,8 +55,7 @@ def source_signature(entries: Iterable[tuple[str, str]]) -> str:
     """What the models depend on, as text: the leaves' entry points (name, ``module:attribute``), the Python
     version and the size and modification time of each source file of :data:`SOURCE_PACKAGES`.
 
-    Kept whole in the file and compared exactly (no digest to collide, and no ``hashlib``, whose OpenSSL
-    start-up alone is a hundredth of ``validate``)."""
+    Kept whole in the file and compared exactly: no digest to collide."""
     lines = [f"format {FORMAT}", f"python {sys.version}"]
     lines += [f"entry {name} {source}" for name, source in sorted(entries)]
     for package in SOURCE_PACKAGES:

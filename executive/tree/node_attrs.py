@@ -48,7 +48,7 @@ MISSION_LIMITS = ("max_dig_cycles", "max_inspections")
 
 
 class RetryAttrs(DecoratorAttrs):
-    num_failures: Annotated[int, Field(ge=1)] | Literal["max_dig_cycles", "max_inspections"] = Field(
+    num_failures: Annotated[int, Field(ge=1)] | Literal[MISSION_LIMITS] = Field(
         description="failures allowed before the decorator fails: a number, or the name of the mission's "
                     "executive limit to take it from")
 
